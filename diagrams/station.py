@@ -1,0 +1,331 @@
+"""The sort station: one Drake diagram with the physics, the robot's servos and the camera.
+
+``MakeSortingStation`` builds a MultibodyPlant workspace (UR5, Robotiq 2F-85, brush, tray, bins
+and the scrap pieces of the scenario) on SAP, the UR5 joint servo, the gripper controller and an
+overhead RGB-D camera rendered headless with RenderEngineVtk. It exports ports named
+``<instance>.<signal>``, like manipulation's ``MakeHardwareStation``.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    MakeRenderEngineVtk,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    Role,
+)
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.multibody.tree import PdControllerGains
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import MatrixGain, StateInterpolatorWithDiscreteDerivative
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from diagrams.gravity_compensation import Ur5GravityCompensation
+from diagrams.gripper import GripperController
+from models import AddScrapsortPackage, PackageUrl
+from models.scrap.generator import ScrapPiece
+from models.workspace import BrushHolderSdf, OpenBoxParts, StaticModelSdf, TableSdf
+from scrapsort.scenario import Scenario
+
+UR5_URL = PackageUrl("ur5/ur5.urdf")
+GRIPPER_URL = PackageUrl("robotiq_2f85/robotiq_2f85.sdf")
+BRUSH_URL = PackageUrl("brush/brush.sdf")
+RENDERER_NAME = "vtk"
+UR5_JOINT_NAMES = (
+    "shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+    "wrist_1_joint", "wrist_2_joint", "wrist_3_joint",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class StationLayout:
+    """Poses of the station's fixed parts, derived from the scenario once."""
+
+    X_WBase: RigidTransform  # The UR5 base_link on the table.
+    X_WTray: RigidTransform  # Middle of the tray floor's underside.
+    X_WCamera: RigidTransform  # The camera's optical frame (z forward, x right, y down).
+    X_WBrushHome: RigidTransform  # The brush standing in its holder.
+    X_WBins: dict[str, RigidTransform]  # Middle of each bin floor's underside, by class.
+    tray_floor_height: float  # z of the tray floor's top surface, m.
+
+
+def StationLayoutFromScenario(scenario: Scenario) -> StationLayout:
+    """Computes the fixed poses of the station's parts from the scenario."""
+    tray = scenario.tray
+    holder = scenario.brush_holder
+    return StationLayout(
+        X_WBase=RigidTransform(
+            RotationMatrix.MakeZRotation(scenario.arm.base_yaw), scenario.arm.base_position
+        ),
+        X_WTray=RigidTransform([tray.center[0], tray.center[1], 0.0]),
+        X_WCamera=RigidTransform(RotationMatrix.MakeXRotation(np.pi), scenario.camera.position),
+        X_WBrushHome=RigidTransform(
+            RotationMatrix.MakeZRotation(holder.yaw),
+            [holder.center[0], holder.center[1], holder.height],
+        ),
+        X_WBins={
+            bin_config.piece_class: RigidTransform([*bin_config.center, 0.0])
+            for bin_config in scenario.bins
+        },
+        tray_floor_height=tray.floor_thickness,
+    )
+
+
+def CameraIntrinsics(scenario: Scenario) -> CameraInfo:
+    """The overhead camera's pinhole intrinsics (square pixels, centred principal point)."""
+    camera = scenario.camera
+    return CameraInfo(
+        width=camera.width, height=camera.height, fov_y=np.deg2rad(camera.fov_y_degrees)
+    )
+
+
+def _AddWorkspace(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
+                  layout: StationLayout) -> None:
+    tray = scenario.tray
+    parser.AddModelsFromString(TableSdf(), "sdf")
+    tray_sdf = StaticModelSdf(
+        "tray",
+        OpenBoxParts(tray.inner_width, tray.wall_height, tray.floor_thickness),
+        rgba=[0.86, 0.86, 0.84, 1.0],
+        friction=tray.friction,
+    )
+    (tray_instance,) = parser.AddModelsFromString(tray_sdf, "sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("tray", tray_instance),
+                     layout.X_WTray)
+    for bin_config in scenario.bins:
+        bin_sdf = StaticModelSdf(
+            f"bin_{bin_config.piece_class}",
+            OpenBoxParts(bin_config.inner_width, bin_config.wall_height, 0.008),
+            rgba=bin_config.color,
+            friction=0.5,
+        )
+        (bin_instance,) = parser.AddModelsFromString(bin_sdf, "sdf")
+        plant.WeldFrames(
+            plant.world_frame(),
+            plant.GetFrameByName(f"bin_{bin_config.piece_class}", bin_instance),
+            layout.X_WBins[bin_config.piece_class],
+        )
+    (holder_instance,) = parser.AddModelsFromString(
+        BrushHolderSdf(scenario.brush_holder.height), "sdf"
+    )
+    plant.WeldFrames(
+        plant.world_frame(),
+        plant.GetFrameByName("brush_holder", holder_instance),
+        RigidTransform(layout.X_WBrushHome.rotation(),
+                       [*scenario.brush_holder.center, 0.0]),
+    )
+
+
+def _AddRobot(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
+              layout: StationLayout) -> None:
+    (ur5,) = parser.AddModels(url=UR5_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link", ur5),
+                     layout.X_WBase)
+    (gripper,) = parser.AddModels(url=GRIPPER_URL)
+    plant.WeldFrames(plant.GetFrameByName("tool0", ur5),
+                     plant.GetFrameByName("robotiq_base", gripper), RigidTransform())
+    arm = scenario.arm
+    for joint_index, joint_name in enumerate(UR5_JOINT_NAMES):
+        plant.GetJointActuatorByName(joint_name, ur5).set_controller_gains(
+            PdControllerGains(p=arm.position_gains[joint_index],
+                              d=arm.damping_gains[joint_index])
+        )
+    # One actuator drives the left finger; the coupler constraint drives the right one.
+    finger_actuator = plant.GetJointActuatorByName("left_finger_joint", gripper)
+    finger_actuator.set_controller_gains(
+        PdControllerGains(p=scenario.gripper.position_gain, d=scenario.gripper.damping_gain)
+    )
+    # The right finger is slaved to the left one, so the actuator's force is shared by both
+    # pads: a squeeze of F between the pads needs 2 F from the actuator.
+    finger_actuator.set_effort_limit(2.0 * scenario.gripper.grip_force)
+    for joint_name, q in zip(UR5_JOINT_NAMES, arm.home_positions, strict=True):
+        plant.GetJointByName(joint_name, ur5).set_default_positions([q])
+    opening = scenario.motion.pregrasp_opening
+    for name in ("left_finger_joint", "right_finger_joint"):
+        plant.GetJointByName(name, gripper).set_default_positions([opening / 2])
+
+
+def _AddBrushAndPieces(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
+                       layout: StationLayout, pieces: list[ScrapPiece]) -> None:
+    (brush,) = parser.AddModels(url=BRUSH_URL)
+    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("brush", brush), layout.X_WBrushHome)
+    drop_poses = SampleDropPoses(scenario, pieces, layout)
+    for piece, X_WPiece in zip(pieces, drop_poses, strict=True):
+        (instance,) = parser.AddModels(str(piece.sdf_path))
+        body = plant.GetBodyByName("body", instance)
+        plant.SetDefaultFloatingBaseBodyPose(body, X_WPiece)
+
+
+def SampleDropPoses(scenario: Scenario, pieces: list[ScrapPiece],
+                    layout: StationLayout) -> list[RigidTransform]:
+    """Drop poses for the pieces: random, non-overlapping bounding spheres above the tray.
+
+    A pile packs the spheres in a narrow column over ``pile.center``; a scatter spreads them
+    over the tray in one or two layers. Randomness comes from the scenario seed alone.
+    """
+    rng = np.random.default_rng([scenario.random_seed, 2])
+    pile = scenario.pile
+    tray = scenario.tray
+    if pile.kind == "pile":
+        radius = pile.radius
+        center = np.array(pile.center)
+    else:
+        radius = tray.inner_width / 2 - scenario.scrap.longest_dimension_range[1] / 2
+        center = np.array(tray.center)
+    placed: list[tuple[np.ndarray, float]] = []
+    poses = []
+    for piece in pieces:
+        bounding_radius = piece.longest_dimension / 2
+        height = layout.tray_floor_height + pile.drop_height + bounding_radius
+        for attempt in range(10000):
+            angle, distance = rng.uniform(0, 2 * np.pi), radius * np.sqrt(rng.uniform())
+            p = np.array([center[0] + distance * np.cos(angle),
+                          center[1] + distance * np.sin(angle), height])
+            if all(np.linalg.norm(p - q) > bounding_radius + r for q, r in placed):
+                break
+            if attempt % 50 == 49:
+                height += 0.01  # The layer is full: try higher up.
+        placed.append((p, bounding_radius))
+        rotation = RotationMatrix(RollPitchYaw(rng.uniform(-np.pi, np.pi, size=3)))
+        poses.append(RigidTransform(rotation, p))
+    return poses
+
+
+def MakeSortingStation(
+    scenario: Scenario,
+    meshcat: Meshcat | None = None,
+    *,
+    pieces: list[ScrapPiece],
+) -> Diagram:
+    """Builds the sort station.
+
+    Args:
+        scenario: The scenario (layout, physics, camera, controller gains).
+        meshcat: If given, a MeshcatVisualizer publishes the scene to it.
+        pieces: The scrap pieces to drop into the tray (see ``models.scrap``).
+
+    Returns:
+        A diagram named "station" with ports
+        inputs: ``ur5.position_commanded`` (6), ``gripper.command`` (opening, m);
+        outputs: ``ur5.position_measured``, ``ur5.state_estimated``, ``gripper.width``
+        (opening between the pads, m), ``gripper.state``, ``camera.rgb_image``,
+        ``camera.depth_image``, ``camera.label_image``, ``body_poses``,
+        ``body_spatial_velocities``, ``contact_results``, ``query_object``, ``plant_state``.
+        Its subsystems "plant" and "scene_graph" are reachable by name.
+    """
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    plant.set_name("plant")
+    parser = Parser(plant)
+    AddScrapsortPackage(parser)
+    layout = StationLayoutFromScenario(scenario)
+    _AddWorkspace(plant, parser, scenario, layout)
+    _AddRobot(plant, parser, scenario, layout)
+    _AddBrushAndPieces(plant, parser, scenario, layout, pieces)
+    plant.Finalize()
+
+    ur5 = plant.GetModelInstanceByName("ur5")
+    gripper = plant.GetModelInstanceByName("robotiq_2f85")
+
+    # UR5 joint servo: positions in, [q, v] desired out (velocity by discrete derivative).
+    interpolator = builder.AddNamedSystem(
+        "ur5.interpolator",
+        StateInterpolatorWithDiscreteDerivative(
+            6, scenario.arm.control_period, suppress_initial_transient=True
+        ),
+    )
+    builder.Connect(interpolator.get_output_port(), plant.get_desired_state_input_port(ur5))
+    builder.ExportInput(interpolator.get_input_port(), "ur5.position_commanded")
+    arm_state_to_positions = builder.AddNamedSystem(
+        "ur5.position_selector", MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))]))
+    )
+    builder.Connect(plant.get_state_output_port(ur5), arm_state_to_positions.get_input_port())
+    builder.ExportOutput(arm_state_to_positions.get_output_port(), "ur5.position_measured")
+    builder.ExportOutput(plant.get_state_output_port(ur5), "ur5.state_estimated")
+    gravity_compensation = builder.AddNamedSystem(
+        "ur5.gravity_compensation", Ur5GravityCompensation(layout.X_WBase)
+    )
+    builder.Connect(plant.get_state_output_port(ur5), gravity_compensation.get_input_port())
+    builder.Connect(gravity_compensation.get_output_port(), plant.get_actuation_input_port(ur5))
+
+    gripper_controller = builder.AddNamedSystem(
+        "gripper.controller",
+        GripperController(
+            speed=scenario.gripper.speed,
+            period=scenario.arm.control_period,
+            initial_opening=scenario.motion.pregrasp_opening,
+        ),
+    )
+    builder.Connect(gripper_controller.get_output_port(),
+                    plant.get_desired_state_input_port(gripper))
+    builder.ExportInput(gripper_controller.get_input_port(), "gripper.command")
+    width_sensor = builder.AddNamedSystem(
+        "gripper.width_sensor", MatrixGain(np.array([[1.0, 1.0, 0.0, 0.0]]))
+    )
+    builder.Connect(plant.get_state_output_port(gripper), width_sensor.get_input_port())
+    builder.ExportOutput(width_sensor.get_output_port(), "gripper.width")
+    builder.ExportOutput(plant.get_state_output_port(gripper), "gripper.state")
+
+    # Overhead RGB-D camera (D435-like), rendered headless with VTK.
+    scene_graph.AddRenderer(RENDERER_NAME, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    intrinsics = CameraIntrinsics(scenario)
+    clipping = ClippingRange(*scenario.camera.clipping_range)
+    core = RenderCameraCore(RENDERER_NAME, intrinsics, clipping, RigidTransform())
+    camera = builder.AddNamedSystem(
+        "camera",
+        RgbdSensor(
+            parent_id=scene_graph.world_frame_id(),
+            X_PB=layout.X_WCamera,
+            color_camera=ColorRenderCamera(core, show_window=False),
+            depth_camera=DepthRenderCamera(core, DepthRange(*scenario.camera.depth_range)),
+        ),
+    )
+    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+    builder.ExportOutput(camera.color_image_output_port(), "camera.rgb_image")
+    builder.ExportOutput(camera.depth_image_32F_output_port(), "camera.depth_image")
+    builder.ExportOutput(camera.label_image_output_port(), "camera.label_image")
+
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(plant.get_body_spatial_velocities_output_port(),
+                         "body_spatial_velocities")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    builder.ExportOutput(plant.get_state_output_port(), "plant_state")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(
+            builder,
+            scene_graph.get_query_output_port(),
+            meshcat,
+            MeshcatVisualizerParams(
+                role=Role.kIllustration, publish_period=1.0 / scenario.episode.replay_fps
+            ),
+        )
+
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return diagram
+
+
+def SetStationInitialState(diagram: Diagram, root_context, scenario: Scenario) -> None:
+    """Primes the servo states so that the robot starts still at its home configuration.
+
+    Args:
+        diagram: The station.
+        root_context: The root context of the diagram that holds the station.
+        scenario: The scenario the station was built from.
+    """
+    interpolator = diagram.GetSubsystemByName("ur5.interpolator")
+    interpolator.set_initial_position(
+        interpolator.GetMyMutableContextFromRoot(root_context), scenario.arm.home_positions
+    )

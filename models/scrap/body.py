@@ -1,0 +1,131 @@
+"""A piece as one rigid body: sized to its target, expressed in its principal frame.
+
+The body frame sits at the centre of mass with its axes along the principal axes of inertia
+(x: smallest moment, the long axis). Mass properties come from the closed material meshes (the
+tube shell, not its hull) and the materials' densities.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.multibody.tree import RotationalInertia, SpatialInertia
+
+from models.scrap.hulls import ComputeConvexHullMesh, HullMesh
+from models.scrap.mass_properties import (
+    CombineMassProperties,
+    ComputeMeshMassProperties,
+    MassProperties,
+    PrincipalAxes,
+)
+from models.scrap.materials import MATERIALS
+from models.scrap.mesh import TransformMesh
+from models.scrap.pieces import BuildPieceParts, MaterialPart, PieceDesign
+
+# Relative tolerance on the longest dimension when fitting the scale.
+SIZE_TOLERANCE = 1e-3
+MAX_FIT_ITERATIONS = 12
+
+
+@dataclasses.dataclass(frozen=True)
+class PieceBody:
+    """The parts, hulls and mass properties of a piece in its body (principal) frame."""
+
+    # Material parts, in the body frame.
+    parts: tuple[MaterialPart, ...]
+    # Convex collision hulls, in the body frame.
+    hulls: tuple[HullMesh, ...]
+    # Total mass [kg].
+    mass: float
+    # Rotational inertia about the centre of mass in body axes, shape (3, 3) [kg m^2]; diagonal
+    # up to rounding, with ascending moments.
+    inertia: np.ndarray
+    # Extents of the piece along the body axes [m].
+    extents: np.ndarray
+
+
+def _MassPropertiesOfParts(parts: list[MaterialPart]) -> MassProperties:
+    return CombineMassProperties(
+        [
+            ComputeMeshMassProperties(
+                part.mesh.vertices, part.mesh.faces, MATERIALS[part.material].density
+            )
+            for part in parts
+        ]
+    )
+
+
+def _Measure(parts: list[MaterialPart]) -> tuple[MassProperties, np.ndarray, np.ndarray]:
+    """Mass properties, principal axes and body-frame extents of ``parts``."""
+    properties = _MassPropertiesOfParts(parts)
+    _, axes = PrincipalAxes(properties.inertia_about_com)
+    vertices = np.concatenate([part.mesh.vertices for part in parts])
+    local = (vertices - properties.center_of_mass) @ axes
+    return properties, axes, local.max(axis=0) - local.min(axis=0)
+
+
+def FitScale(design: PieceDesign, longest_dimension: float) -> float:
+    """The scale at which the piece's longest body-frame extent is ``longest_dimension``."""
+    scale = longest_dimension
+    previous: tuple[float, float] | None = None
+    for _ in range(MAX_FIT_ITERATIONS):
+        _, _, extents = _Measure(BuildPieceParts(design, scale))
+        longest = float(extents.max())
+        error = longest - longest_dimension
+        if abs(error) <= SIZE_TOLERANCE * longest_dimension:
+            break
+        slope = None
+        if previous is not None and previous[0] != scale:
+            slope = (longest - previous[1]) / (scale - previous[0])
+        previous = (scale, longest)
+        if slope is not None and slope > 0.05:
+            scale = scale - error / slope
+        else:
+            scale = scale * longest_dimension / longest
+    return scale
+
+
+def BuildPieceBody(design: PieceDesign, longest_dimension: float) -> PieceBody:
+    """Builds the piece at the requested size and moves it into its principal frame.
+
+    Raises:
+        RuntimeError: If the resulting inertia is not physically valid.
+    """
+    parts = BuildPieceParts(design, FitScale(design, longest_dimension))
+    properties, axes, _ = _Measure(parts)
+    rotation = axes.T
+    translation = -rotation @ properties.center_of_mass
+    body_parts = tuple(
+        MaterialPart(
+            part.material,
+            TransformMesh(part.mesh, rotation, translation),
+            tuple(points @ rotation.T + translation for points in part.hull_point_sets),
+        )
+        for part in parts
+    )
+    hulls = tuple(
+        ComputeConvexHullMesh(points) for part in body_parts for points in part.hull_point_sets
+    )
+    body_properties, _, extents = _Measure(list(body_parts))
+    CheckPhysicallyValid(body_properties.mass, body_properties.inertia_about_com)
+    return PieceBody(
+        parts=body_parts,
+        hulls=hulls,
+        mass=body_properties.mass,
+        inertia=body_properties.inertia_about_com,
+        extents=extents,
+    )
+
+
+def CheckPhysicallyValid(mass: float, inertia_about_com: np.ndarray) -> None:
+    """Raises RuntimeError unless Drake accepts the mass and the inertia about the COM."""
+    moments = inertia_about_com
+    inertia = RotationalInertia(
+        moments[0, 0], moments[1, 1], moments[2, 2], moments[0, 1], moments[0, 2], moments[1, 2]
+    )
+    spatial_inertia = SpatialInertia.MakeFromCentralInertia(mass, np.zeros(3), inertia)
+    if not (
+        mass > 0.0 and inertia.CouldBePhysicallyValid() and spatial_inertia.IsPhysicallyValid()
+    ):
+        raise RuntimeError(
+            f"generated piece has invalid mass properties: mass {mass}, inertia {moments.tolist()}"
+        )

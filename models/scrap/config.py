@@ -1,0 +1,116 @@
+"""Configuration of the scrap generator, part of the YAML scenario schema.
+
+The dataclasses here are loaded with ``pydrake.common.yaml.yaml_load_typed``, so they use only
+plain field types (float, int, str, bool, list[float], dict[str, float]) with defaults.
+"""
+
+import dataclasses
+import math
+
+from models.scrap.materials import PieceClasses
+
+
+@dataclasses.dataclass
+class ScrapAppearance:
+    """Appearance of one batch of scrap (how clean, dirty or tarnished the metal looks)."""
+
+    # Multiplicative RGB tint applied to every material's base colour (1, 1, 1 = no tint).
+    tint: list[float] = dataclasses.field(default_factory=lambda: [1.0, 1.0, 1.0])
+    # Standard deviation of the per-piece, per-channel relative jitter of the tint.
+    tint_jitter: float = 0.03
+    # Mean oxidation of the batch, 0 (shiny) .. 1 (fully tarnished, with patina).
+    oxidation: float = 0.3
+    # Standard deviation of the per-piece oxidation around the mean.
+    oxidation_spread: float = 0.15
+    # Amount of dirt specks and grime, 0 (clean) .. 1 (very dirty).
+    dirt: float = 0.2
+    # Surface roughness, the amplitude of the fine brightness noise of the texture, 0 .. 1.
+    roughness: float = 0.4
+
+
+@dataclasses.dataclass
+class ScrapConfig:
+    """What scrap pieces to generate."""
+
+    # Relative frequency of each piece class ("Cu", "CuAl", "Al", "brass"); need not sum to 1.
+    class_fractions: dict[str, float] = dataclasses.field(
+        default_factory=lambda: {PieceClasses.CU: 0.5, PieceClasses.CU_AL: 0.5}
+    )
+    # [min, max] of the longest dimension of a piece [m]; each piece draws its size uniformly.
+    longest_dimension_range: list[float] = dataclasses.field(default_factory=lambda: [0.03, 0.06])
+    # Coulomb friction coefficient (static and dynamic) of the collision geometry.
+    friction: float = 0.5
+    # Hunt-Crossley dissipation [s/m] of the collision geometry; negative leaves it unset.
+    hunt_crossley_dissipation: float = -1.0
+    # Prefix of the model names; pieces are named "<prefix>_000", "<prefix>_001", ...
+    model_name_prefix: str = "scrap"
+    # Side length in pixels of the square texture generated per material of a piece.
+    texture_size: int = 128
+    # Appearance of the batch.
+    appearance: ScrapAppearance = dataclasses.field(default_factory=ScrapAppearance)
+
+
+def _RequireFinite(name: str, value: float) -> None:
+    if not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+
+
+def _RequireUnitInterval(name: str, value: float) -> None:
+    _RequireFinite(name, value)
+    if not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+
+
+def ValidateScrapAppearance(appearance: ScrapAppearance) -> None:
+    """Raises ValueError with a one-line message if ``appearance`` is not usable."""
+    if len(appearance.tint) != 3:
+        raise ValueError(f"appearance.tint must have 3 values, got {appearance.tint!r}")
+    for channel in appearance.tint:
+        _RequireFinite("appearance.tint", channel)
+        if channel < 0.0:
+            raise ValueError(f"appearance.tint must be non-negative, got {appearance.tint!r}")
+    for name in ("tint_jitter", "oxidation_spread"):
+        value = getattr(appearance, name)
+        _RequireFinite(f"appearance.{name}", value)
+        if value < 0.0:
+            raise ValueError(f"appearance.{name} must be non-negative, got {value!r}")
+    for name in ("oxidation", "dirt", "roughness"):
+        _RequireUnitInterval(f"appearance.{name}", getattr(appearance, name))
+
+
+def ValidateScrapConfig(config: ScrapConfig) -> None:
+    """Raises ValueError with a one-line message if ``config`` is not usable."""
+    fractions = config.class_fractions
+    if not fractions:
+        raise ValueError("class_fractions is empty; give at least one class with a fraction > 0")
+    for class_name, fraction in fractions.items():
+        if class_name not in PieceClasses.ALL:
+            raise ValueError(
+                f"unknown piece class {class_name!r} in class_fractions; "
+                f"known classes: {', '.join(PieceClasses.ALL)}"
+            )
+        _RequireFinite(f"class_fractions[{class_name!r}]", fraction)
+        if fraction < 0.0:
+            raise ValueError(f"class_fractions[{class_name!r}] is negative: {fraction!r}")
+    if sum(fractions.values()) <= 0.0:
+        raise ValueError("class_fractions are all zero; at least one must be > 0")
+    size_range = config.longest_dimension_range
+    if len(size_range) != 2:
+        raise ValueError(f"longest_dimension_range must be [min, max], got {size_range!r}")
+    for bound in size_range:
+        _RequireFinite("longest_dimension_range", bound)
+    if not 0.0 < size_range[0] < size_range[1]:
+        raise ValueError(
+            f"longest_dimension_range must be increasing and positive, got {size_range!r}"
+        )
+    _RequireFinite("friction", config.friction)
+    if config.friction < 0.0:
+        raise ValueError(f"friction must be non-negative, got {config.friction!r}")
+    _RequireFinite("hunt_crossley_dissipation", config.hunt_crossley_dissipation)
+    if not config.model_name_prefix or not config.model_name_prefix.isidentifier():
+        raise ValueError(
+            f"model_name_prefix must be a non-empty identifier, got {config.model_name_prefix!r}"
+        )
+    if not isinstance(config.texture_size, int) or not 4 <= config.texture_size <= 2048:
+        raise ValueError(f"texture_size must be an int in [4, 2048], got {config.texture_size!r}")
+    ValidateScrapAppearance(config.appearance)

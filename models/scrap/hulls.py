@@ -1,0 +1,44 @@
+"""Convex collision hulls: closed, outward-wound triangle meshes of point sets."""
+
+import dataclasses
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+# Drake's point contact against convex meshes stays fast with small hulls.
+MAX_HULL_VERTICES = 100
+
+
+@dataclasses.dataclass(frozen=True)
+class HullMesh:
+    """A convex hull as a triangle mesh."""
+
+    # Hull vertices, shape (N, 3) [m]; only points that are hull corners.
+    vertices: np.ndarray
+    # Triangles, shape (M, 3), wound counter-clockwise seen from outside.
+    faces: np.ndarray
+
+
+def ComputeConvexHullMesh(points: np.ndarray) -> HullMesh:
+    """Convex hull of ``points`` with outward-facing triangles.
+
+    Raises:
+        ValueError: If the points are degenerate (flat) or the hull has more than
+            MAX_HULL_VERTICES corners.
+    """
+    points = np.asarray(points, dtype=float)
+    hull = ConvexHull(points)
+    corner_indices = np.sort(hull.vertices)
+    if corner_indices.size > MAX_HULL_VERTICES:
+        raise ValueError(
+            f"convex hull has {corner_indices.size} vertices, more than {MAX_HULL_VERTICES}"
+        )
+    remap = np.full(points.shape[0], -1, dtype=np.int64)
+    remap[corner_indices] = np.arange(corner_indices.size)
+    faces = remap[hull.simplices]
+    vertices = points[corner_indices]
+    corners = vertices[faces]
+    face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    inward = np.einsum("ij,ij->i", face_normals, hull.equations[:, :3]) < 0.0
+    faces[inward] = faces[inward][:, ::-1]
+    return HullMesh(vertices=vertices, faces=faces)

@@ -1,0 +1,70 @@
+"""Typed records of the policy's actions and of what became of them."""
+
+import dataclasses
+import enum
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspAction:
+    """A top-down grasp at (x, y) on the tray floor, closing across angle theta.
+
+    Attributes:
+        x, y: Grasp point in the world frame, m.
+        theta: Direction of the line between the pads in the world xy plane, rad.
+        target_bin: The class whose bin the piece goes to.
+        confidence: The policy's confidence that the grasp succeeds, in [0, 1].
+    """
+
+    x: float
+    y: float
+    theta: float
+    target_bin: str
+    confidence: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class PushAction:
+    """A fixed-distance horizontal sweep with the brush from (x, y) along direction theta."""
+
+    x: float
+    y: float
+    theta: float
+    confidence: float = 1.0
+
+
+Action = GraspAction | PushAction
+
+
+class Outcome(enum.Enum):
+    """What became of an action, judged from the plant state."""
+
+    SORTED_CORRECTLY = "sorted_correctly"  # One piece grasped and put in its bin.
+    WRONG_BIN = "wrong_bin"  # One piece grasped and put in another class's bin.
+    MULTI_PICK = "multi_pick"  # Several pieces ended in the bin at once.
+    DROPPED_IN_TRANSIT = "dropped_in_transit"  # Held after the lift, not in the bin at the end.
+    MISSED = "missed"  # Nothing between the pads after closing.
+    COLLISION = "collision"  # The fingers landed on a piece and grasped nothing.
+    PUSHED = "pushed"  # A push moved pieces and none left the workspace.
+    PUSHED_OUT = "pushed_out"  # Pieces left the workspace during the action.
+    NO_EFFECT = "no_effect"  # A push that moved no piece.
+    UNREACHABLE = "unreachable"  # Differential IK could not follow the motion.
+
+
+@dataclasses.dataclass(frozen=True)
+class ActionRecord:
+    """One line of episode.jsonl."""
+
+    index: int
+    start_time: float
+    end_time: float
+    action_type: str  # "grasp" or "push".
+    parameters: dict
+    confidence: float
+    outcome: str
+    failure_cause: str | None
+    peak_finger_contact_force: float  # N, largest pad-piece contact force during the action.
+    width_at_close: float | None  # Pad opening when closed on the piece, m (grasps).
+    width_after_lift: float | None  # Pad opening at the top of the lift, m (grasps).
+    pieces_moved: list[str]  # Pieces that moved by more than 5 mm.
+    pieces_into_bins: dict[str, str]  # Piece name -> bin class it ended in, this action.
+    pieces_out_of_workspace: list[str]  # Pieces that left the tray and are in no bin.

@@ -1,0 +1,135 @@
+"""Judging actions from the plant state: where each piece is, and what an action did.
+
+Outcomes come from the simulator's ground truth (body poses and contacts), never from what the
+policy believed.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.multibody.plant import ContactResults
+
+from planning.actions import Outcome
+
+TRAY = "tray"
+OUT = "out"
+HELD = "held"
+MOVED_DISTANCE = 0.005  # A piece that moved more than this, m, was disturbed.
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackedPiece:
+    """A scrap piece as the judge knows it."""
+
+    name: str
+    piece_class: str
+    body_index: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Region:
+    """An axis-aligned box region of the world, m."""
+
+    center: tuple[float, float]
+    half_width: float
+    z_min: float
+    z_max: float
+
+    def Contains(self, p: np.ndarray) -> bool:
+        return bool(
+            abs(p[0] - self.center[0]) <= self.half_width
+            and abs(p[1] - self.center[1]) <= self.half_width
+            and self.z_min <= p[2] <= self.z_max
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class WorkspaceRegions:
+    tray: Region
+    bins: dict[str, Region]
+    held_height: float  # Above this, a piece over the tray is in the air (held), m.
+
+    def Locate(self, p_WPiece: np.ndarray) -> str:
+        """'tray', 'bin:<class>', 'held' or 'out'."""
+        for piece_class, region in self.bins.items():
+            if region.Contains(p_WPiece):
+                return f"bin:{piece_class}"
+        if p_WPiece[2] > self.held_height:
+            return HELD
+        if self.tray.Contains(p_WPiece):
+            return TRAY
+        return OUT
+
+
+def PiecePositions(body_poses, pieces: list[TrackedPiece]) -> np.ndarray:
+    """World positions (N x 3) of the pieces' bodies from the plant's body poses."""
+    return np.array([body_poses[piece.body_index].translation() for piece in pieces])
+
+
+def MaximumPieceSpeed(body_velocities, pieces: list[TrackedPiece]) -> float:
+    if not pieces:
+        return 0.0
+    return max(
+        float(np.linalg.norm(body_velocities[piece.body_index].translational()))
+        for piece in pieces
+    )
+
+
+def FingerContactForces(contact_results: ContactResults, finger_bodies: set[int],
+                        piece_bodies: set[int]) -> float:
+    """The largest point contact force between a finger and a piece, N (point contact)."""
+    largest = 0.0
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        a, b = int(info.bodyA_index()), int(info.bodyB_index())
+        if (a in finger_bodies and b in piece_bodies) or (b in finger_bodies and a in piece_bodies):
+            largest = max(largest, float(np.linalg.norm(info.contact_force())))
+    return largest
+
+
+@dataclasses.dataclass(frozen=True)
+class Judgement:
+    outcome: Outcome
+    failure_cause: str | None
+    pieces_moved: list[str]
+    pieces_into_bins: dict[str, str]
+    pieces_out_of_workspace: list[str]
+
+
+def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_before: list[str],
+                locations_after: list[str], positions_before: np.ndarray,
+                positions_after: np.ndarray, held_after_lift: list[str],
+                approach_contact_force: float, collision_force: float) -> Judgement:
+    """Classifies one action's outcome from the pieces' locations before and after it."""
+    moved = [piece.name for piece, before, after in
+             zip(pieces, positions_before, positions_after, strict=True)
+             if np.linalg.norm(after - before) > MOVED_DISTANCE]
+    into_bins = {piece.name: after.removeprefix("bin:") for piece, before, after in
+                 zip(pieces, locations_before, locations_after, strict=True)
+                 if after.startswith("bin:") and not before.startswith("bin:")}
+    out = [piece.name for piece, before, after in
+           zip(pieces, locations_before, locations_after, strict=True)
+           if after == OUT and before != OUT]
+    classes = {piece.name: piece.piece_class for piece in pieces}
+    if action_type == "push":
+        if out:
+            return Judgement(Outcome.PUSHED_OUT, "pushed_out_of_workspace", moved, into_bins, out)
+        outcome = Outcome.PUSHED if moved else Outcome.NO_EFFECT
+        return Judgement(outcome, None, moved, into_bins, out)
+    if len(into_bins) >= 2:
+        outcome, cause = Outcome.MULTI_PICK, "multi_pick"
+    elif len(into_bins) == 1:
+        ((name, bin_class),) = into_bins.items()
+        if classes[name] == bin_class:
+            outcome, cause = Outcome.SORTED_CORRECTLY, None
+        else:
+            outcome, cause = Outcome.WRONG_BIN, "wrong_bin"
+    elif held_after_lift:
+        outcome, cause = Outcome.DROPPED_IN_TRANSIT, "dropped_in_transit"
+    elif approach_contact_force > collision_force:
+        outcome, cause = Outcome.COLLISION, "collision"
+    else:
+        outcome, cause = Outcome.MISSED, "missed"
+    if out and cause is None:
+        cause = "pushed_out_of_workspace"
+    return Judgement(outcome, cause, moved, into_bins, out)

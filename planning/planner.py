@@ -1,0 +1,270 @@
+"""The planner: a LeafSystem state machine that runs the sort episode's action loop.
+
+Modes: SETTLING (wait until every piece is still, then judge the last action from the plant
+state and ask the policy for the next one), EXECUTING (follow the primitive's motion plan while
+watching finger contacts and the pad opening), DONE. The state lives in the context's abstract
+state, updated by one periodic unrestricted update, so a context can be cloned and replayed.
+"""
+
+import dataclasses
+import enum
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.plant import ContactResults
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from planning.actions import Action, ActionRecord, GraspAction, Outcome, PushAction
+from planning.judge import (
+    TRAY,
+    JudgeAction,
+    FingerContactForces,
+    MaximumPieceSpeed,
+    PiecePositions,
+    TrackedPiece,
+    WorkspaceRegions,
+)
+from planning.motion import MotionPlan
+from planning.policy_system import PolicyRequest
+from planning.primitives import PlanGrasp, PlanPush, PrimitiveGeometry
+from scrapsort.scenario import EpisodeConfig
+
+# A contact force above this between the fingers and a piece before the pads close means the
+# fingers landed on a piece, N.
+COLLISION_FORCE = 2.0
+# Shortest wait after an action before judging it, s.
+MINIMUM_SETTLE_WAIT = 0.2
+
+
+class Mode(enum.Enum):
+    SETTLING = "settling"
+    EXECUTING = "executing"
+    DONE = "done"
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerState:
+    mode: Mode
+    mode_start_time: float
+    minimum_wait: float
+    X_WT_hold: RigidTransform
+    opening_hold: float
+    plan: MotionPlan | None = None
+    action: Action | None = None
+    action_index: int = 0
+    action_start_time: float = 0.0
+    locations_before: tuple[str, ...] = ()
+    positions_before: np.ndarray | None = None
+    peak_force: float = 0.0
+    approach_force: float = 0.0
+    width_at_close: float | None = None
+    width_after_lift: float | None = None
+    held_after_lift: tuple[str, ...] = ()
+    last_grasp_failed: bool = False
+    records: tuple[ActionRecord, ...] = ()
+    done_reason: str | None = None
+
+
+class Planner(LeafSystem):
+    """Asks the policy for actions and executes them as motion plans.
+
+    Input ports:
+        body_poses, body_spatial_velocities, contact_results: from the station's plant.
+        gripper_width: the opening between the pads, m.
+        action: the policy's next action (evaluated only when the arm is idle and settled).
+    Output ports:
+        X_WT_desired: the commanded tcp pose (RigidTransform).
+        gripper_command: the commanded pad opening, m.
+        policy_request: PolicyRequest for the policy system (from the state alone).
+    """
+
+    def __init__(self, *, pieces: list[TrackedPiece], finger_bodies: set[int],
+                 brush_body_index: int, regions: WorkspaceRegions,
+                 geometry: PrimitiveGeometry, episode: EpisodeConfig,
+                 initial_settle_time: float):
+        super().__init__()
+        self._pieces = list(pieces)
+        self._piece_bodies = {piece.body_index for piece in pieces}
+        self._finger_bodies = set(finger_bodies)
+        self._brush_body_index = brush_body_index
+        self._regions = regions
+        self._geometry = geometry
+        self._episode = episode
+
+        self._body_poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()])
+        )
+        self._body_velocities = self.DeclareAbstractInputPort(
+            "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()])
+        )
+        self._contact_results = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults())
+        )
+        self._gripper_width = self.DeclareVectorInputPort("gripper_width", 1)
+        self._action = self.DeclareAbstractInputPort("action", AbstractValue.Make(object()))
+
+        initial = PlannerState(
+            mode=Mode.SETTLING, mode_start_time=0.0, minimum_wait=initial_settle_time,
+            X_WT_hold=geometry.X_WT_home, opening_hold=geometry.motion.pregrasp_opening,
+        )
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(episode.planner_period, 0.0, self._Update)
+
+        state_and_time = {self.abstract_state_ticket(self._state_index), self.time_ticket()}
+        self.DeclareAbstractOutputPort(
+            "X_WT_desired", lambda: AbstractValue.Make(RigidTransform()), self._CalcPose,
+            prerequisites_of_calc=state_and_time,
+        )
+        self.DeclareVectorOutputPort(
+            "gripper_command", 1, self._CalcOpening, prerequisites_of_calc=state_and_time
+        )
+        self.DeclareAbstractOutputPort(
+            "policy_request", lambda: AbstractValue.Make(PolicyRequest(0, False)),
+            self._CalcRequest,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)},
+        )
+
+    def GetPlannerState(self, context) -> PlannerState:
+        """The planner's state in its (sub)context."""
+        return context.get_abstract_state(self._state_index).get_value()
+
+    # Outputs.
+    def _CalcPose(self, context, output) -> None:
+        state = self.GetPlannerState(context)
+        if state.mode == Mode.EXECUTING:
+            output.set_value(state.plan.PoseAt(context.get_time()))
+        else:
+            output.set_value(state.X_WT_hold)
+
+    def _CalcOpening(self, context, output: BasicVector) -> None:
+        state = self.GetPlannerState(context)
+        if state.mode == Mode.EXECUTING:
+            output.SetAtIndex(0, state.plan.OpeningAt(context.get_time()))
+        else:
+            output.SetAtIndex(0, state.opening_hold)
+
+    def _CalcRequest(self, context, output) -> None:
+        state = self.GetPlannerState(context)
+        output.set_value(PolicyRequest(state.action_index, state.last_grasp_failed))
+
+    # The state machine.
+    def _Update(self, context, abstract_state) -> None:
+        state = self.GetPlannerState(context)
+        if state.mode == Mode.EXECUTING:
+            state = self._WatchExecution(context, state)
+        elif state.mode == Mode.SETTLING:
+            state = self._SettleAndDecide(context, state)
+        abstract_state.get_mutable_abstract_state(self._state_index).set_value(state)
+
+    def _Locations(self, positions: np.ndarray) -> tuple[str, ...]:
+        return tuple(self._regions.Locate(p) for p in positions)
+
+    def _WatchExecution(self, context, state: PlannerState) -> PlannerState:
+        time = context.get_time()
+        plan = state.plan
+        contacts = self._contact_results.Eval(context)
+        force = FingerContactForces(contacts, self._finger_bodies, self._piece_bodies)
+        updates = {"peak_force": max(state.peak_force, force)}
+        close = plan.phases.get("close")
+        if close is not None and time < close[0]:
+            updates["approach_force"] = max(state.approach_force, force)
+        width = float(self._gripper_width.Eval(context)[0])
+        if close is not None and time >= close[1] and state.width_at_close is None:
+            updates["width_at_close"] = width
+        lift = plan.phases.get("lift")
+        if lift is not None and time >= lift[1] and state.width_after_lift is None:
+            updates["width_after_lift"] = width
+            positions = PiecePositions(self._body_poses.Eval(context), self._pieces)
+            updates["held_after_lift"] = tuple(
+                piece.name for piece, p in zip(self._pieces, positions, strict=True)
+                if p[2] > self._regions.held_height
+            )
+        if time >= plan.end_time:
+            updates.update(
+                mode=Mode.SETTLING, mode_start_time=time, minimum_wait=MINIMUM_SETTLE_WAIT,
+                X_WT_hold=plan.PoseAt(plan.end_time),
+                opening_hold=plan.OpeningAt(plan.end_time),
+            )
+        return dataclasses.replace(state, **updates)
+
+    def _SettleAndDecide(self, context, state: PlannerState) -> PlannerState:
+        time = context.get_time()
+        elapsed = time - state.mode_start_time
+        speed = MaximumPieceSpeed(self._body_velocities.Eval(context), self._pieces)
+        settled = elapsed >= state.minimum_wait and speed < self._episode.settle_speed
+        if not settled and elapsed < state.minimum_wait + self._episode.settle_timeout:
+            return state
+        positions = PiecePositions(self._body_poses.Eval(context), self._pieces)
+        locations = self._Locations(positions)
+        if state.action is not None:
+            state = self._RecordOutcome(state, time, positions, locations)
+        if TRAY not in locations:
+            return dataclasses.replace(state, mode=Mode.DONE, done_reason="workspace_empty")
+        if state.action_index >= self._episode.max_actions:
+            return dataclasses.replace(state, mode=Mode.DONE, done_reason="action_budget")
+        if time >= self._episode.max_sim_time:
+            return dataclasses.replace(state, mode=Mode.DONE, done_reason="time_budget")
+        action = self._action.Eval(context)
+        if action is None:
+            return dataclasses.replace(state, mode=Mode.DONE, done_reason="nothing_seen")
+        if isinstance(action, GraspAction):
+            plan = PlanGrasp(action, time, state.X_WT_hold, self._geometry)
+        else:
+            X_WBrush = self._body_poses.Eval(context)[self._brush_body_index]
+            plan = PlanPush(action, time, state.X_WT_hold, X_WBrush, self._geometry)
+        return dataclasses.replace(
+            state, mode=Mode.EXECUTING, mode_start_time=time, plan=plan, action=action,
+            action_start_time=time, locations_before=locations, positions_before=positions,
+            peak_force=0.0, approach_force=0.0, width_at_close=None, width_after_lift=None,
+            held_after_lift=(),
+        )
+
+    def _RecordOutcome(self, state: PlannerState, time: float, positions: np.ndarray,
+                       locations: tuple[str, ...]) -> PlannerState:
+        action = state.action
+        action_type = "grasp" if isinstance(action, GraspAction) else "push"
+        judgement = JudgeAction(
+            action_type=action_type, pieces=self._pieces,
+            locations_before=list(state.locations_before), locations_after=list(locations),
+            positions_before=state.positions_before, positions_after=positions,
+            held_after_lift=list(state.held_after_lift),
+            approach_contact_force=state.approach_force, collision_force=COLLISION_FORCE,
+        )
+        record = ActionRecord(
+            index=state.action_index,
+            start_time=round(state.action_start_time, 4),
+            end_time=round(time, 4),
+            action_type=action_type,
+            parameters=_ActionParameters(action),
+            confidence=float(action.confidence),
+            outcome=judgement.outcome.value,
+            failure_cause=judgement.failure_cause,
+            peak_finger_contact_force=round(state.peak_force, 3),
+            width_at_close=_Rounded(state.width_at_close),
+            width_after_lift=_Rounded(state.width_after_lift),
+            pieces_moved=judgement.pieces_moved,
+            pieces_into_bins=judgement.pieces_into_bins,
+            pieces_out_of_workspace=judgement.pieces_out_of_workspace,
+        )
+        last_grasp_failed = state.last_grasp_failed
+        if action_type == "grasp":
+            last_grasp_failed = judgement.outcome != Outcome.SORTED_CORRECTLY
+        return dataclasses.replace(
+            state, action=None, plan=None, action_index=state.action_index + 1,
+            last_grasp_failed=last_grasp_failed, records=state.records + (record,),
+        )
+
+
+def _Rounded(value: float | None) -> float | None:
+    return None if value is None else round(float(value), 5)
+
+
+def _ActionParameters(action: Action) -> dict:
+    parameters = {"x": round(action.x, 5), "y": round(action.y, 5),
+                  "theta": round(action.theta, 5)}
+    if isinstance(action, GraspAction):
+        parameters["target_bin"] = action.target_bin
+    assert isinstance(action, GraspAction | PushAction)
+    return parameters

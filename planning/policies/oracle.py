@@ -1,0 +1,146 @@
+"""The oracle policy: ground-truth masks and classes, geometric grasp and push choices.
+
+It grasps an isolated piece across the local principal axis of its mask, at the visible point
+nearest the piece's centroid, when the pads have room to land; otherwise it pushes the largest
+cluster of touching pieces apart with the brush, sweeping through its middle.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from planning.actions import Action, GraspAction, PushAction
+from planning.policies.base import Observation
+from planning.policies.piece_geometry import (
+    ClusterPieces,
+    LocalMajorAxisAngle,
+    NearestOtherDistances,
+    PointsInRectangle,
+    SeePieces,
+    SeenPiece,
+)
+from scrapsort.scenario import MotionConfig, OracleConfig
+
+# The 2F-85 pad footprint on the tray: 22 mm along the piece, 6 mm thick, m.
+PAD_HALF_LENGTH = 0.011
+PAD_THICKNESS = 0.006
+# The brush block's footprint: 30 mm along the sweep, 100 mm across, m.
+BRUSH_HALF_THICKNESS = 0.015
+BRUSH_HALF_WIDTH = 0.05
+# Candidate grasp angles tried around the preferred one, rad.
+GRASP_ANGLE_OFFSETS = np.deg2rad([0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90])
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspCandidate:
+    piece_index: int
+    point: np.ndarray
+    theta: float
+    clearance: float
+
+
+class OraclePolicy:
+    """Grasp isolated pieces, push clusters apart; reads ground-truth detections."""
+
+    def __init__(self, oracle: OracleConfig, motion: MotionConfig):
+        self._oracle = oracle
+        self._motion = motion
+
+    def __call__(self, observation: Observation, rng: np.random.Generator) -> Action | None:
+        detections = [d for d in observation.detections
+                      if d.area >= self._oracle.minimum_mask_pixels]
+        pieces = [piece for piece in SeePieces(detections, observation.depth_image,
+                                               observation.camera)
+                  if observation.workspace.Contains(piece.centroid_xy)[0]]
+        if not pieces:
+            return None
+        candidate = self._BestGrasp(pieces, observation)
+        if candidate is not None:
+            piece = pieces[candidate.piece_index]
+            return GraspAction(x=float(candidate.point[0]), y=float(candidate.point[1]),
+                               theta=candidate.theta,
+                               target_bin=piece.detection.piece_class, confidence=1.0)
+        return self._Push(pieces, observation, rng)
+
+    def _BestGrasp(self, pieces: list[SeenPiece],
+                   observation: Observation) -> GraspCandidate | None:
+        clearances = NearestOtherDistances(pieces)
+        all_xy = np.vstack([piece.xy for piece in pieces])
+        owners = np.concatenate([np.full(len(piece.xy), i) for i, piece in enumerate(pieces)])
+        candidates = []
+        for index in np.argsort(-clearances):
+            if clearances[index] < self._oracle.isolation_clearance:
+                break
+            candidate = self._GraspOnPiece(int(index), pieces[index], all_xy, owners,
+                                           observation, float(clearances[index]))
+            if candidate is not None:
+                candidates.append(candidate)
+                break
+        return candidates[0] if candidates else None
+
+    def _GraspOnPiece(self, index: int, piece: SeenPiece, all_xy: np.ndarray,
+                      owners: np.ndarray, observation: Observation,
+                      clearance: float) -> GraspCandidate | None:
+        """A grasp whose pads land on free floor and whose jaws span the piece locally."""
+        opening = self._motion.pregrasp_opening
+        point = piece.xy[np.argmin(np.linalg.norm(piece.xy - piece.centroid_xy, axis=1))]
+        major = LocalMajorAxisAngle(piece.xy, point, radius=0.015)
+        for offset in GRASP_ANGLE_OFFSETS:
+            theta = major + np.pi / 2 + offset  # The pads close across the major axis.
+            closing = np.array([np.cos(theta), np.sin(theta)])
+            # The piece between the jaws must fit the opening with a margin.
+            between = PointsInRectangle(piece.xy, point, theta, opening / 2, PAD_HALF_LENGTH)
+            extent = piece.xy[between] @ closing - point @ closing
+            if len(extent) and np.abs(extent).max() > opening / 2 - 0.008:
+                continue
+            pads_free = True
+            for side in (-1.0, 1.0):
+                pad_center = point + side * (opening / 2 + PAD_THICKNESS / 2) * closing
+                if not observation.workspace.Contains(pad_center, margin=0.008)[0]:
+                    pads_free = False
+                    break
+                occupied = PointsInRectangle(all_xy, pad_center, theta,
+                                             PAD_THICKNESS / 2 + 0.004, PAD_HALF_LENGTH + 0.004)
+                if occupied.any():
+                    pads_free = False
+                    break
+            if pads_free:
+                return GraspCandidate(piece_index=index, point=point,
+                                      theta=float(np.arctan2(closing[1], closing[0])),
+                                      clearance=clearance)
+        return None
+
+    def _Push(self, pieces: list[SeenPiece], observation: Observation,
+              rng: np.random.Generator) -> PushAction:
+        """Sweep through the largest cluster from a free start point, towards the tray."""
+        clusters = ClusterPieces(pieces, link_distance=self._oracle.isolation_clearance)
+        cluster = clusters[0]
+        cluster_xy = np.vstack([pieces[i].xy for i in cluster])
+        all_xy = np.vstack([piece.xy for piece in pieces])
+        center = cluster_xy.mean(axis=0)
+        workspace = observation.workspace
+        length = self._motion.push_length
+        valid, fallback = [], []
+        for angle in np.linspace(0, 2 * np.pi, 24, endpoint=False):
+            direction = np.array([np.cos(angle), np.sin(angle)])
+            behind = float(np.max((center - cluster_xy) @ direction))
+            start = center - (behind + BRUSH_HALF_THICKNESS + 0.008) * direction
+            end = start + length * direction
+            run_up = start - self._motion.push_run_up * direction
+            inside = (workspace.Contains(run_up, margin=BRUSH_HALF_WIDTH)[0]
+                      and workspace.Contains(end, margin=BRUSH_HALF_WIDTH + 0.01)[0])
+            landing = PointsInRectangle(all_xy, run_up, angle, BRUSH_HALF_THICKNESS + 0.005,
+                                        BRUSH_HALF_WIDTH + 0.005)
+            push = PushAction(x=float(start[0]), y=float(start[1]), theta=float(angle))
+            if inside and not landing.any():
+                valid.append(push)
+            elif not landing.any():
+                toward_center = -np.linalg.norm(end - np.array(workspace.center))
+                fallback.append((toward_center, push))
+        if valid:
+            return valid[int(rng.integers(len(valid)))]
+        if fallback:
+            return max(fallback, key=lambda item: item[0])[1]
+        direction = np.array(workspace.center) - center
+        angle = float(np.arctan2(direction[1], direction[0]))
+        return PushAction(x=float(center[0]), y=float(center[1]), theta=angle)

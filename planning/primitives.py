@@ -1,0 +1,123 @@
+"""The paper's two motion primitives as tcp motion plans: grasp (x, y, theta, bin), push.
+
+Both run overhead. A grasp descends with the pads open across theta, closes, lifts, carries the
+piece to its bin, releases it and returns home. A push picks the brush from its holder, sweeps a
+fixed distance from (x, y) along theta with the bristles just above the tray floor, and puts the
+brush back.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from planning.actions import GraspAction, PushAction
+from planning.motion import (
+    ClosingAxisAngle,
+    MotionBuilder,
+    MotionPlan,
+    NearestEquivalentAngle,
+    TopDownGripperPose,
+)
+from scrapsort.scenario import MotionConfig
+
+# The fingertips reach this far beyond the tcp frame (the middle of the pads) along the
+# approach axis, m; it matches models/robotiq_2f85/robotiq_2f85.sdf (tips at 0.155 m, tcp at
+# 0.137 m from the mounting face), which tests/test_station.py checks.
+FINGERTIP_BEYOND_TCP = 0.018
+
+
+@dataclasses.dataclass(frozen=True)
+class PrimitiveGeometry:
+    """What the primitives need to know of the station."""
+
+    floor_height: float  # z of the tray floor's top, m.
+    X_WT_home: RigidTransform  # The tcp at the arm's home configuration.
+    bin_centers: dict[str, tuple[float, float, float]]  # Bin floor top centre, by class.
+    motion: MotionConfig
+    gripper_speed: float  # Pad opening speed, m/s.
+
+    def CloseDuration(self, opening: float) -> float:
+        return opening / self.gripper_speed + 0.25
+
+
+def PlanGrasp(action: GraspAction, start_time: float, X_WT_start: RigidTransform,
+              geometry: PrimitiveGeometry) -> MotionPlan:
+    """The grasp primitive: approach, close, lift, carry to the bin, release, return."""
+    motion = geometry.motion
+    floor = geometry.floor_height
+    theta = NearestEquivalentAngle(action.theta, ClosingAxisAngle(X_WT_start))
+    z_travel = floor + motion.travel_height
+    z_grasp = floor + motion.fingertip_clearance + FINGERTIP_BEYOND_TCP
+    builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
+    builder.MoveTo(TopDownGripperPose(action.x, action.y, z_travel, theta),
+                   motion.move_duration, "move_to_grasp")
+    builder.MoveTo(TopDownGripperPose(action.x, action.y, floor + motion.pregrasp_height, theta),
+                   motion.approach_duration / 2)
+    builder.MoveTo(TopDownGripperPose(action.x, action.y, z_grasp, theta),
+                   motion.approach_duration, "approach")
+    builder.SetOpening(0.0)
+    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "close")
+    builder.MoveTo(TopDownGripperPose(action.x, action.y, z_travel, theta),
+                   motion.lift_duration, "lift")
+    bin_x, bin_y, bin_floor = geometry.bin_centers[action.target_bin]
+    builder.MoveTo(TopDownGripperPose(bin_x, bin_y, z_travel, theta),
+                   motion.move_duration, "carry")
+    builder.MoveTo(TopDownGripperPose(bin_x, bin_y, bin_floor + motion.release_height, theta),
+                   motion.approach_duration / 2, "lower")
+    builder.SetOpening(motion.pregrasp_opening)
+    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release")
+    builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
+    return builder.Build()
+
+
+def PlanPush(action: PushAction, start_time: float, X_WT_start: RigidTransform,
+             X_WBrush: RigidTransform, geometry: PrimitiveGeometry) -> MotionPlan:
+    """The push primitive: fetch the brush, sweep along theta, put the brush back.
+
+    The pads close across the handle along the brush's sweep axis (its x), so the sweep's
+    resistance presses the handle into a pad instead of relying on friction alone.
+    """
+    motion = geometry.motion
+    floor = geometry.floor_height
+    grasp_height = motion.brush_grasp_height
+    brush_x, brush_y, brush_z = X_WBrush.translation()
+    brush_axis = X_WBrush.rotation().matrix()[:, 0]
+    theta_brush = NearestEquivalentAngle(
+        float(np.arctan2(brush_axis[1], brush_axis[0])), ClosingAxisAngle(X_WT_start)
+    )
+    z_travel = floor + motion.travel_height
+    z_handle = brush_z + grasp_height
+
+    builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
+    builder.MoveTo(TopDownGripperPose(brush_x, brush_y, z_travel, theta_brush),
+                   motion.move_duration, "move_to_brush")
+    builder.MoveTo(TopDownGripperPose(brush_x, brush_y, z_handle, theta_brush),
+                   motion.approach_duration, "approach_brush")
+    builder.SetOpening(0.0)
+    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "grip_brush")
+    builder.MoveTo(TopDownGripperPose(brush_x, brush_y, z_travel, theta_brush),
+                   motion.lift_duration, "lift_brush")
+
+    direction = np.array([np.cos(action.theta), np.sin(action.theta)])
+    start = np.array([action.x, action.y]) - motion.push_run_up * direction
+    end = np.array([action.x, action.y]) + motion.push_length * direction
+    theta_sweep = NearestEquivalentAngle(action.theta, theta_brush)
+    z_sweep = floor + motion.push_brush_clearance + grasp_height
+    builder.MoveTo(TopDownGripperPose(*start, z_travel, theta_sweep),
+                   motion.move_duration, "move_to_push")
+    builder.MoveTo(TopDownGripperPose(*start, z_sweep, theta_sweep),
+                   motion.approach_duration, "lower_brush")
+    builder.MoveTo(TopDownGripperPose(*end, z_sweep, theta_sweep), motion.push_duration, "sweep")
+    builder.MoveTo(TopDownGripperPose(*end, z_travel, theta_sweep), motion.lift_duration,
+                   "raise_brush")
+    builder.MoveTo(TopDownGripperPose(brush_x, brush_y, z_travel, theta_brush),
+                   motion.move_duration, "return_brush")
+    builder.MoveTo(TopDownGripperPose(brush_x, brush_y, z_handle + 0.002, theta_brush),
+                   motion.approach_duration, "place_brush")
+    builder.SetOpening(motion.pregrasp_opening)
+    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release_brush")
+    builder.MoveTo(TopDownGripperPose(brush_x, brush_y, z_travel, theta_brush),
+                   motion.lift_duration)
+    builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
+    return builder.Build()

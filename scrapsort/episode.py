@@ -1,0 +1,173 @@
+"""Runs one sort episode headless and writes its run folder.
+
+The run folder holds ``episode.jsonl`` (one record per action, flushed as it goes),
+``summary.json`` and ``replay.html`` (the Meshcat recording, viewable offline). The summary and
+replay are written atomically at the end, so a folder with a summary is a finished episode.
+"""
+
+import dataclasses
+import json
+import os
+import pathlib
+import sys
+import time
+
+from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.systems.analysis import Simulator
+
+from diagrams.sorting import (
+    MakeSortingDiagram,
+    SetSortingInitialState,
+    WorkspaceRegionsFromScenario,
+)
+from planning.actions import ActionRecord, Outcome
+from planning.judge import TRAY, PiecePositions
+from planning.planner import Mode
+from scrapsort.errors import UserInputError
+from scrapsort.scenario import Scenario
+
+# Simulated seconds advanced between progress checks.
+PROGRESS_INTERVAL = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeSummary:
+    """summary.json."""
+
+    scenario_seed: int
+    policy: str
+    actions: int
+    grasps: int
+    pushes: int
+    pieces_total: int
+    pieces_sorted_correctly: int
+    pieces_in_wrong_bin: int
+    pieces_left: int
+    pieces_out_of_workspace: int
+    outcomes: dict[str, int]
+    end_reason: str
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float
+    seconds_per_grasp: float | None
+
+
+def _WriteAtomically(path: pathlib.Path, text: str) -> None:
+    temporary = path.with_name(f".{path.name}.partial")
+    temporary.write_text(text)
+    os.replace(temporary, path)
+
+
+def _Progress(message: str, enabled: bool) -> None:
+    if enabled:
+        print(message, file=sys.stderr, flush=True)
+
+
+def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool = True,
+               show_progress: bool = True,
+               cache_dir: pathlib.Path | None = None) -> EpisodeSummary:
+    """Simulates the scenario's episode until the tray is empty or a budget runs out.
+
+    Args:
+        scenario: The validated scenario.
+        out_dir: The run folder; created if needed. An existing summary.json there is an error.
+        record_replay: Whether to record the Meshcat replay into replay.html.
+        show_progress: Whether to print one line per action to stderr.
+        cache_dir: Cache of the generated scrap meshes.
+
+    Returns:
+        The summary written to summary.json.
+    """
+    out_dir = pathlib.Path(out_dir)
+    if (out_dir / "summary.json").exists():
+        raise UserInputError(f"{out_dir} already holds a finished episode; choose another --out")
+    meshcat = Meshcat(MeshcatParams(port=0)) if record_replay else None
+    setup = MakeSortingDiagram(scenario, meshcat, cache_dir=cache_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in ("replay.html", "episode.jsonl"):
+        (out_dir / stale).unlink(missing_ok=True)
+
+    simulator = Simulator(setup.diagram)
+    context = simulator.get_mutable_context()
+    SetSortingInitialState(setup, context, scenario)
+    planner_context = setup.planner.GetMyContextFromRoot(context)
+    visualizer = None
+    if meshcat is not None:
+        visualizer = setup.station.GetSubsystemByName("meshcat_visualizer(illustration)")
+        visualizer.StartRecording(set_visualizations_while_recording=False)
+
+    wall_start = time.perf_counter()
+    simulator.Initialize()
+    written = 0
+    journal_path = out_dir / "episode.jsonl"
+    with journal_path.open("w") as journal:
+        while True:
+            target = context.get_time() + PROGRESS_INTERVAL
+            simulator.AdvanceTo(target)
+            state = setup.planner.GetPlannerState(planner_context)
+            for record in state.records[written:]:
+                journal.write(json.dumps(dataclasses.asdict(record)) + "\n")
+                journal.flush()
+                _Progress(_DescribeRecord(record, len(setup.pieces)), show_progress)
+            written = len(state.records)
+            if state.mode == Mode.DONE:
+                end_reason = state.done_reason
+                break
+            if context.get_time() >= scenario.episode.max_sim_time:
+                end_reason = "time_budget"
+                break
+    wall_time = time.perf_counter() - wall_start
+    sim_time = context.get_time()
+
+    body_poses = setup.station.GetOutputPort("body_poses").Eval(
+        setup.station.GetMyContextFromRoot(context))
+    positions = PiecePositions(body_poses, setup.tracked_pieces)
+    regions = WorkspaceRegionsFromScenario(scenario)
+    locations = [regions.Locate(p) for p in positions]
+    summary = _Summarize(scenario, state.records, setup.tracked_pieces, locations,
+                         end_reason, sim_time, wall_time)
+    if visualizer is not None:
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
+        _WriteAtomically(out_dir / "replay.html", meshcat.StaticHtml())
+    _WriteAtomically(out_dir / "summary.json",
+                     json.dumps(dataclasses.asdict(summary), indent=2) + "\n")
+    return summary
+
+
+def _DescribeRecord(record: ActionRecord, pieces_total: int) -> str:
+    cause = f" ({record.failure_cause})" if record.failure_cause else ""
+    return (f"[t={record.end_time:7.2f} s] action {record.index + 1}: {record.action_type} "
+            f"-> {record.outcome}{cause}")
+
+
+def _Summarize(scenario: Scenario, records: tuple[ActionRecord, ...], tracked_pieces,
+               locations: list[str], end_reason: str, sim_time: float,
+               wall_time: float) -> EpisodeSummary:
+    correct = sum(1 for piece, location in zip(tracked_pieces, locations, strict=True)
+                  if location == f"bin:{piece.piece_class}")
+    in_bins = sum(1 for location in locations if location.startswith("bin:"))
+    outcomes: dict[str, int] = {}
+    for record in records:
+        outcomes[record.outcome] = outcomes.get(record.outcome, 0) + 1
+    grasps = [r for r in records if r.action_type == "grasp"]
+    successful = [r for r in grasps if r.outcome == Outcome.SORTED_CORRECTLY.value]
+    return EpisodeSummary(
+        scenario_seed=scenario.random_seed,
+        policy=scenario.episode.policy,
+        actions=len(records),
+        grasps=len(grasps),
+        pushes=len(records) - len(grasps),
+        pieces_total=len(tracked_pieces),
+        pieces_sorted_correctly=correct,
+        pieces_in_wrong_bin=in_bins - correct,
+        pieces_left=sum(1 for location in locations if location == TRAY),
+        pieces_out_of_workspace=sum(1 for location in locations if location == "out"),
+        outcomes=outcomes,
+        end_reason=end_reason,
+        sim_time_s=round(sim_time, 3),
+        wall_time_s=round(wall_time, 3),
+        real_time_factor=round(sim_time / wall_time, 3) if wall_time > 0 else 0.0,
+        seconds_per_grasp=(round(sum(r.end_time - r.start_time for r in successful)
+                                 / len(successful), 3) if successful else None),
+    )

@@ -1,0 +1,322 @@
+"""The scenario schema: one dataclass tree that is also the YAML format of a sort episode.
+
+A scenario is loaded from a ``*.scenarios.yaml`` file (a named entry of it), then command-line
+overrides are applied on top, with ``pydrake.common.yaml.yaml_load_typed``. Every constant of the
+station (workspace layout, camera intrinsics, controller gains, motion timing, budgets) lives
+here once and is passed down.
+"""
+
+import dataclasses
+import pathlib
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+
+from models.scrap.config import ScrapConfig
+from scrapsort.errors import UserInputError
+
+SCENARIOS_DIRECTORY = pathlib.Path(__file__).resolve().parent / "scenarios"
+DEFAULT_SCENARIOS_FILE = SCENARIOS_DIRECTORY / "station.scenarios.yaml"
+DEFAULT_SCENARIO_NAME = "default"
+
+
+@dataclasses.dataclass
+class TrayConfig:
+    # Centre (x, y) of the tray's floor in the world frame, m.
+    center: list[float] = dataclasses.field(default_factory=lambda: [0.45, 0.0])
+    # Inner width of the square tray, m.
+    inner_width: float = 0.45
+    # Height of the rim above the tray floor, m.
+    wall_height: float = 0.025
+    # Thickness of the floor and walls, m. The floor's top is at z = floor_thickness.
+    floor_thickness: float = 0.01
+    # Friction coefficient of the tray surfaces.
+    friction: float = 0.5
+
+
+@dataclasses.dataclass
+class BinConfig:
+    # The piece class that belongs in this bin ("Cu", "CuAl", "Al", "brass", ...).
+    piece_class: str = "Cu"
+    # Centre (x, y) of the bin's floor in the world frame, m.
+    center: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.45])
+    # Inner width of the square bin, m.
+    inner_width: float = 0.16
+    # Height of the bin's walls above its floor, m.
+    wall_height: float = 0.06
+    # RGBA colour of the bin.
+    color: list[float] = dataclasses.field(default_factory=lambda: [0.3, 0.3, 0.35, 1.0])
+
+
+@dataclasses.dataclass
+class BrushHolderConfig:
+    # Centre (x, y) of the holder's top plate, where the brush stands, in the world frame, m.
+    center: list[float] = dataclasses.field(default_factory=lambda: [0.30, -0.38])
+    # Height of the holder's top plate above the table, m (level with the tray floor).
+    height: float = 0.01
+    # Yaw of the brush standing in the holder, rad (0: sweeping width along world y).
+    yaw: float = 0.0
+
+
+@dataclasses.dataclass
+class CameraConfig:
+    # Camera position (x, y, z) in the world frame, m; it looks straight down.
+    position: list[float] = dataclasses.field(default_factory=lambda: [0.45, 0.0, 0.78])
+    # Image size in pixels (the D435's common 640x480 working mode).
+    width: int = 640
+    height: int = 480
+    # Vertical field of view, degrees (D435 colour: about 42 degrees).
+    fov_y_degrees: float = 42.0
+    # Depth range of the sensor, m (D435: minimum about 0.2 m in this mode).
+    depth_range: list[float] = dataclasses.field(default_factory=lambda: [0.2, 3.0])
+    # Clipping planes of the renderer, m.
+    clipping_range: list[float] = dataclasses.field(default_factory=lambda: [0.05, 5.0])
+
+
+@dataclasses.dataclass
+class ArmConfig:
+    # Pose of the UR5 base_link on the table: position (x, y, z), m, and yaw, rad.
+    base_position: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    base_yaw: float = 0.0
+    # Joint angles of the home configuration (clear of the camera's view), rad.
+    home_positions: list[float] = dataclasses.field(
+        default_factory=lambda: [-0.8149, -2.46781, 1.94763, -1.05061, -1.5708, 2.32669]
+    )
+    # Stiffness and damping of the joint position servo (SAP implicit PD), N m/rad and N m s/rad.
+    position_gains: list[float] = dataclasses.field(
+        default_factory=lambda: [6000.0, 6000.0, 4000.0, 800.0, 800.0, 400.0]
+    )
+    damping_gains: list[float] = dataclasses.field(
+        default_factory=lambda: [300.0, 300.0, 200.0, 30.0, 30.0, 15.0]
+    )
+    # Period of the controller (UR's real-time interface runs at 125 Hz), s.
+    control_period: float = 0.008
+    # Joint speed limit used by differential IK, rad/s (UR5: about 3.15).
+    joint_speed_limit: float = 3.15
+
+
+@dataclasses.dataclass
+class GripperConfig:
+    # Grip force limit between the pads, N (2F-85: 20 to 235 N).
+    grip_force: float = 60.0
+    # Closing and opening speed of the pads, m/s of opening (2F-85: 0.02 to 0.15).
+    speed: float = 0.15
+    # Stiffness and damping of the finger position servo, N/m and N s/m.
+    position_gain: float = 20000.0
+    damping_gain: float = 60.0
+
+
+@dataclasses.dataclass
+class PileConfig:
+    # How the pieces start: "pile" (dropped in a heap) or "scattered" (dropped spread out).
+    kind: str = "pile"
+    # Centre (x, y) of the drop region in the world frame, m.
+    center: list[float] = dataclasses.field(default_factory=lambda: [0.45, 0.0])
+    # Radius of the drop region, m (a pile uses a small one, a scatter the tray).
+    radius: float = 0.07
+    # Height of the lowest drop above the tray floor, m.
+    drop_height: float = 0.02
+    # Time given to the pieces to settle before the first observation, s.
+    settle_time: float = 1.5
+
+
+@dataclasses.dataclass
+class MotionConfig:
+    # Heights above the tray floor, m: travel height of the tcp, pre-grasp height, and how far
+    # above the floor the fingertips stop when grasping.
+    travel_height: float = 0.22
+    pregrasp_height: float = 0.12
+    fingertip_clearance: float = 0.004
+    # Durations of the motion segments, s (near real UR5 speeds).
+    move_duration: float = 1.2
+    approach_duration: float = 0.6
+    lift_duration: float = 0.6
+    # Height above the bin floor at which the gripper releases a piece, m.
+    release_height: float = 0.16
+    # Opening commanded before a grasp, m (the 2F-85 opens up to 0.085).
+    pregrasp_opening: float = 0.08
+    # Push: sweep length, m; height of the brush above the tray floor while sweeping, m;
+    # sweep duration, s; run-up distance before the push start point, m.
+    push_length: float = 0.10
+    push_brush_clearance: float = 0.003
+    push_duration: float = 1.2
+    push_run_up: float = 0.03
+    # Gripper opening that grasps the brush handle's 20 mm, m (commanded to close fully).
+    brush_grasp_height: float = 0.125
+
+
+@dataclasses.dataclass
+class OracleConfig:
+    # Clearance, m, that a piece needs around it to count as isolated for the fingers.
+    isolation_clearance: float = 0.025
+    # Minimum mask area, pixels, of a piece worth grasping.
+    minimum_mask_pixels: int = 30
+
+
+@dataclasses.dataclass
+class EpisodeConfig:
+    # Policy: "oracle" (ground-truth label image); later issues add "gn" and "heuristic".
+    policy: str = "oracle"
+    # The episode stops after this many actions or this much simulated time, s.
+    max_actions: int = 60
+    max_sim_time: float = 600.0
+    # Speed below which every piece counts as settled, m/s.
+    settle_speed: float = 0.02
+    # Longest wait for the pieces to settle after an action, s.
+    settle_timeout: float = 2.0
+    # Period of the planner's state machine, s.
+    planner_period: float = 0.02
+    # Replay recording rate, frames per second of simulated time.
+    replay_fps: float = 20.0
+
+
+@dataclasses.dataclass
+class Scenario:
+    # Seed of every random choice in the episode (pieces, drop poses, policy sampling).
+    random_seed: int = 0
+    # Number of scrap pieces dropped into the tray.
+    num_pieces: int = 20
+    # The scrap batch: classes, sizes, appearance.
+    scrap: ScrapConfig = dataclasses.field(default_factory=ScrapConfig)
+    # Physics: discrete SAP plant, point contact.
+    plant_config: MultibodyPlantConfig = dataclasses.field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=0.002,
+            discrete_contact_approximation="sap",
+            contact_model="point",
+        )
+    )
+    tray: TrayConfig = dataclasses.field(default_factory=TrayConfig)
+    # One bin per piece class that this scenario sorts.
+    bins: list[BinConfig] = dataclasses.field(
+        default_factory=lambda: [
+            BinConfig(piece_class="Cu", center=[0.05, 0.40], color=[0.72, 0.45, 0.2, 1.0]),
+            BinConfig(piece_class="CuAl", center=[0.05, -0.40], color=[0.35, 0.45, 0.6, 1.0]),
+        ]
+    )
+    brush_holder: BrushHolderConfig = dataclasses.field(default_factory=BrushHolderConfig)
+    camera: CameraConfig = dataclasses.field(default_factory=CameraConfig)
+    arm: ArmConfig = dataclasses.field(default_factory=ArmConfig)
+    gripper: GripperConfig = dataclasses.field(default_factory=GripperConfig)
+    pile: PileConfig = dataclasses.field(default_factory=PileConfig)
+    motion: MotionConfig = dataclasses.field(default_factory=MotionConfig)
+    oracle: OracleConfig = dataclasses.field(default_factory=OracleConfig)
+    episode: EpisodeConfig = dataclasses.field(default_factory=EpisodeConfig)
+
+
+def _ReadYamlMapping(filename: pathlib.Path) -> dict:
+    try:
+        text = filename.read_text()
+    except OSError as error:
+        raise UserInputError(f"cannot read scenario file {filename}: {error.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise UserInputError(f"malformed YAML in {filename}{where}") from None
+    if not isinstance(data, dict):
+        raise UserInputError(f"{filename} must hold a mapping of scenario names to scenarios")
+    return data
+
+
+def _LoadTyped(*, data: str, defaults: Scenario, where: str) -> Scenario:
+    try:
+        return yaml_load_typed(schema=Scenario, data=data, defaults=defaults)
+    except (RuntimeError, ValueError, TypeError) as error:
+        message = " ".join(str(error).split())
+        raise UserInputError(f"invalid scenario ({where}): {message}") from None
+
+
+def LoadScenario(
+    *, name_or_file: str = DEFAULT_SCENARIO_NAME, overrides: str | None = None
+) -> Scenario:
+    """Loads a scenario by name (from the default scenarios file) or from a YAML file.
+
+    Args:
+        name_or_file: A scenario name in ``station.scenarios.yaml``, a path to a YAML file
+            holding one scenario, or ``path/to/file.scenarios.yaml:NAME``.
+        overrides: Optional YAML text applied on top (for example ``"{num_pieces: 4}"``).
+
+    Returns:
+        The validated scenario.
+
+    Raises:
+        UserInputError: the file or name is missing, the YAML is malformed, a field is unknown
+            or has the wrong type, or a value is impossible.
+    """
+    path_text, _, child_name = name_or_file.partition(":")
+    path = pathlib.Path(path_text)
+    if path.suffix in (".yaml", ".yml"):
+        if not path.exists():
+            raise UserInputError(f"scenario file not found: {path}")
+        data = _ReadYamlMapping(path)
+        if path.name.endswith(".scenarios.yaml"):
+            child_name = child_name or DEFAULT_SCENARIO_NAME
+            if child_name not in data:
+                raise UserInputError(f"no scenario named '{child_name}' in {path}")
+            data = data[child_name]
+    else:
+        scenarios = _ReadYamlMapping(DEFAULT_SCENARIOS_FILE)
+        if name_or_file not in scenarios:
+            known = ", ".join(sorted(k for k in scenarios if not k.startswith(".")))
+            raise UserInputError(f"unknown scenario '{name_or_file}' (known: {known})")
+        data = scenarios[name_or_file]
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise UserInputError(f"scenario '{name_or_file}' must be a mapping of fields")
+    scenario = _LoadTyped(data=yaml.safe_dump(data), defaults=Scenario(), where=name_or_file)
+    if overrides:
+        try:
+            override_data = yaml.safe_load(overrides)
+        except yaml.YAMLError:
+            raise UserInputError(f"malformed YAML in overrides: {overrides!r}") from None
+        if not isinstance(override_data, dict):
+            raise UserInputError(f"overrides must be a YAML mapping: {overrides!r}")
+        scenario = _LoadTyped(
+            data=yaml.safe_dump(override_data), defaults=scenario, where="overrides"
+        )
+    ValidateScenario(scenario)
+    return scenario
+
+
+def ValidateScenario(scenario: Scenario) -> None:
+    """Raises UserInputError naming the first impossible value of the scenario."""
+    bin_classes = [bin_config.piece_class for bin_config in scenario.bins]
+    if len(set(bin_classes)) != len(bin_classes):
+        raise UserInputError(f"bins: each piece class needs exactly one bin, got {bin_classes}")
+    for piece_class, fraction in scenario.scrap.class_fractions.items():
+        if fraction > 0 and piece_class not in bin_classes:
+            raise UserInputError(
+                f"scrap.class_fractions: class '{piece_class}' has no bin (bins: {bin_classes})"
+            )
+    maximum_pieces = MaximumPieceCount(scenario)
+    if not 0 <= scenario.num_pieces <= maximum_pieces:
+        raise UserInputError(
+            f"num_pieces: {scenario.num_pieces} is impossible, the tray holds 0 to "
+            f"{maximum_pieces} pieces"
+        )
+    if scenario.pile.kind not in ("pile", "scattered"):
+        raise UserInputError(f"pile.kind: '{scenario.pile.kind}' is not 'pile' or 'scattered'")
+    if scenario.episode.max_actions < 1:
+        raise UserInputError("episode.max_actions must be at least 1")
+    if not 20.0 <= scenario.gripper.grip_force <= 235.0:
+        raise UserInputError("gripper.grip_force must be within the 2F-85's 20 to 235 N")
+    if len(scenario.arm.home_positions) != 6:
+        raise UserInputError("arm.home_positions needs 6 joint angles")
+    for name, values, length in (
+        ("tray.center", scenario.tray.center, 2),
+        ("camera.position", scenario.camera.position, 3),
+        ("pile.center", scenario.pile.center, 2),
+        ("brush_holder.center", scenario.brush_holder.center, 2),
+    ):
+        if len(values) != length:
+            raise UserInputError(f"{name} needs {length} numbers, got {values}")
+
+
+def MaximumPieceCount(scenario: Scenario) -> int:
+    """The most pieces the tray floor can take in one layer, a generous bound."""
+    largest = scenario.scrap.longest_dimension_range[1]
+    return int((scenario.tray.inner_width / largest) ** 2 * 2)
