@@ -6,6 +6,10 @@ from it rather than kept as fixed files: a scenario decides which bins exist and
 
 import dataclasses
 
+# Point contact stiffness of the rigid workspace surfaces, N/m. Without it Drake derives a soft
+# default from the plant's masses, and a piece squeezed by the pads sinks through the tray.
+RIGID_SURFACE_STIFFNESS = 1.0e6
+
 _BOX_TEMPLATE = """
       <visual name="{name}">
         <pose>{x} {y} {z} 0 0 0</pose>
@@ -18,6 +22,7 @@ _BOX_TEMPLATE = """
         <drake:proximity_properties>
           <drake:mu_dynamic>{friction}</drake:mu_dynamic>
           <drake:mu_static>{friction}</drake:mu_static>
+          <drake:point_contact_stiffness>{stiffness}</drake:point_contact_stiffness>
         </drake:proximity_properties>
       </collision>"""
 
@@ -46,6 +51,7 @@ def StaticModelSdf(
             sx=f"{box.size[0]:.6g}", sy=f"{box.size[1]:.6g}", sz=f"{box.size[2]:.6g}",
             rgba=rgba_text,
             friction=f"{friction:g}",
+            stiffness=f"{RIGID_SURFACE_STIFFNESS:g}",
         )
         for box in boxes
     )
@@ -79,10 +85,11 @@ def OpenBoxParts(
 
 
 def TableSdf(half_width: float = 0.9, thickness: float = 0.05) -> str:
-    """A table whose top surface is the world's z = 0 plane, centred at the origin."""
+    """A table whose top surface is the world's z = 0 plane, and the floor 0.75 m below it."""
     return StaticModelSdf(
         "table",
-        [Box("top", (0.3, 0, -thickness / 2), (2 * half_width, 2 * half_width, thickness))],
+        [Box("top", (0.3, 0, -thickness / 2), (2 * half_width, 2 * half_width, thickness)),
+         Box("floor", (0.3, 0, -0.76), (4.0, 4.0, 0.02))],
         rgba=[0.55, 0.55, 0.52, 1.0],
         friction=0.5,
     )

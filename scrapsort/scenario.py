@@ -99,7 +99,7 @@ class ArmConfig:
 @dataclasses.dataclass
 class GripperConfig:
     # Grip force limit between the pads, N (2F-85: 20 to 235 N).
-    grip_force: float = 60.0
+    grip_force: float = 40.0
     # Closing and opening speed of the pads, m/s of opening (2F-85: 0.02 to 0.15).
     speed: float = 0.15
     # Stiffness and damping of the finger position servo, N/m and N s/m.
@@ -127,7 +127,7 @@ class MotionConfig:
     # above the floor the fingertips stop when grasping.
     travel_height: float = 0.22
     pregrasp_height: float = 0.12
-    fingertip_clearance: float = 0.004
+    fingertip_clearance: float = 0.0015
     # Durations of the motion segments, s (near real UR5 speeds).
     move_duration: float = 1.2
     approach_duration: float = 0.6
@@ -223,7 +223,9 @@ def _ReadYamlMapping(filename: pathlib.Path) -> dict:
 
 def _LoadTyped(*, data: str, defaults: Scenario, where: str) -> Scenario:
     try:
-        return yaml_load_typed(schema=Scenario, data=data, defaults=defaults)
+        return yaml_load_typed(
+            schema=Scenario, data=data, defaults=defaults, retain_map_defaults=False
+        )
     except (RuntimeError, ValueError, TypeError) as error:
         message = " ".join(str(error).split())
         raise UserInputError(f"invalid scenario ({where}): {message}") from None

@@ -14,7 +14,7 @@ from models.scrap.materials import Material
 # Colour of dirt specks and grime (RGB in 0..1).
 DIRT_COLOR = np.array([0.22, 0.18, 0.13])
 # Width of the soft edge of oxidation blotches, in standard deviations of the blotch noise.
-BLOTCH_EDGE_WIDTH = 0.4
+BLOTCH_EDGE_WIDTH = 0.7
 
 
 @dataclasses.dataclass(frozen=True)

@@ -64,24 +64,41 @@ def _Measure(parts: list[MaterialPart]) -> tuple[MassProperties, np.ndarray, np.
 
 
 def FitScale(design: PieceDesign, longest_dimension: float) -> float:
-    """The scale at which the piece's longest body-frame extent is ``longest_dimension``."""
+    """The scale at which the piece's longest body-frame extent is ``longest_dimension``.
+
+    Raises:
+        ValueError: If no scale gets within SIZE_TOLERANCE (the size is below what the piece's
+            cross-section allows, e.g. a tube shorter than its diameter).
+    """
     scale = longest_dimension
     previous: tuple[float, float] | None = None
     for _ in range(MAX_FIT_ITERATIONS):
-        _, _, extents = _Measure(BuildPieceParts(design, scale))
+        try:
+            _, _, extents = _Measure(BuildPieceParts(design, scale))
+        except ValueError as error:  # The plates turned inside out at this tiny scale.
+            raise ValueError(
+                f"cannot build a {design.piece_class} piece with longest dimension "
+                f"{1000 * longest_dimension:.1f} mm ({error})"
+            ) from error
         longest = float(extents.max())
         error = longest - longest_dimension
         if abs(error) <= SIZE_TOLERANCE * longest_dimension:
-            break
+            return scale
         slope = None
         if previous is not None and previous[0] != scale:
             slope = (longest - previous[1]) / (scale - previous[0])
         previous = (scale, longest)
         if slope is not None and slope > 0.05:
-            scale = scale - error / slope
+            next_scale = scale - error / slope
         else:
-            scale = scale * longest_dimension / longest
-    return scale
+            next_scale = scale * longest_dimension / longest
+        # Never shrink by more than a factor of 3 per step (keeps the scale positive).
+        scale = max(next_scale, scale / 3.0)
+    raise ValueError(
+        f"cannot build a {design.piece_class} piece with longest dimension "
+        f"{1000 * longest_dimension:.1f} mm (closest {1000 * longest:.1f} mm); "
+        "longest_dimension_range is too small for this class"
+    )
 
 
 def BuildPieceBody(design: PieceDesign, longest_dimension: float) -> PieceBody:
@@ -106,12 +123,15 @@ def BuildPieceBody(design: PieceDesign, longest_dimension: float) -> PieceBody:
         ComputeConvexHullMesh(points) for part in body_parts for points in part.hull_point_sets
     )
     body_properties, _, extents = _Measure(list(body_parts))
-    CheckPhysicallyValid(body_properties.mass, body_properties.inertia_about_com)
+    # The body axes are principal: zero the rounding-level products of inertia.
+    inertia = body_properties.inertia_about_com.copy()
+    inertia[np.abs(inertia) < 1e-12 * np.trace(inertia)] = 0.0
+    CheckPhysicallyValid(body_properties.mass, inertia)
     return PieceBody(
         parts=body_parts,
         hulls=hulls,
         mass=body_properties.mass,
-        inertia=body_properties.inertia_about_com,
+        inertia=inertia,
         extents=extents,
     )
 

@@ -37,6 +37,7 @@ class ScrapConfig:
         default_factory=lambda: {PieceClasses.CU: 0.5, PieceClasses.CU_AL: 0.5}
     )
     # [min, max] of the longest dimension of a piece [m]; each piece draws its size uniformly.
+    # Tube classes need about 0.02 or more (a crushed copper tube is up to 18 mm wide).
     longest_dimension_range: list[float] = dataclasses.field(default_factory=lambda: [0.03, 0.06])
     # Coulomb friction coefficient (static and dynamic) of the collision geometry.
     friction: float = 0.5

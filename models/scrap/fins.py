@@ -10,6 +10,10 @@ from models.scrap.tube import EvaluateTubeSections, TubeDesign
 # A fin "sticks out" of the tube wall or lies "under" the tube, flat and partly hidden.
 FIN_RADIAL = "radial"
 FIN_UNDER = "under"
+# A fin is at most this fraction of the tube length high, so short pieces stay fittable.
+MAX_FIN_HEIGHT_FRACTION = 0.5
+# Clump deformation amplitudes are given for a clump of this size and scale with the clump [m].
+REFERENCE_CLUMP_SIZE = 0.045
 
 
 @dataclasses.dataclass(frozen=True)
@@ -22,7 +26,8 @@ class FinDesign:
     center: float
     # Width of the fin along the tube, as a fraction of the tube length.
     width_fraction: float
-    # Extent of the plate away from its root (radial) or across the tube (under) [m].
+    # Extent of the plate away from its root (radial) or across the tube (under) [m]; capped at
+    # MAX_FIN_HEIGHT_FRACTION of the tube length.
     height: float
     # Radial: direction of the fin about the tangent, from the section's major axis [rad].
     # Under: the plate extends towards +major axis if cos(angle) >= 0, else towards -major axis.
@@ -53,7 +58,7 @@ class ClumpPlateDesign:
     offset_fraction: tuple[float, float]
     # Offset of the plate centre along the stacking axis z [m].
     stack_offset: float
-    # Out-of-plane deformation.
+    # Out-of-plane deformation, amplitudes for a clump of REFERENCE_CLUMP_SIZE.
     deformation: PlateDeformation
 
 
@@ -79,8 +84,9 @@ def BuildFin(
     embed = min(0.5 * fin.thickness, 0.8 * tube.wall_thickness)
     normalised_s = np.linspace(0.0, 1.0, columns)[:, None] * np.ones((1, rows))
     normalised_r = np.ones((columns, 1)) * np.linspace(0.0, 1.0, rows)[None, :]
-    reach = fin.height * np.asarray(fin.deformation.edge_profile)[:, None] * normalised_r
-    offsets = PlateOffsets(fin.deformation, normalised_s, normalised_r, fin.height)
+    height = min(fin.height, MAX_FIN_HEIGHT_FRACTION * tube_length)
+    reach = height * np.asarray(fin.deformation.edge_profile)[:, None] * normalised_r
+    offsets = PlateOffsets(fin.deformation, normalised_s, normalised_r, height)
     centers = sections.centers[:, None, :]
     tangents = sections.tangents[:, None, :]
     major_axes = sections.major_axes[:, None, :]
@@ -104,9 +110,9 @@ def BuildFin(
         across = reach
     elif fin.mode == FIN_UNDER:
         side = 1.0 if np.cos(fin.around_angle) >= 0.0 else -1.0
-        across = reach - fin.under_fraction * fin.height
+        across = reach - fin.under_fraction * height
         # Deform only the part that sticks out from under the tube, bending away from it.
-        clearance = np.clip((np.abs(across) - major_radii[:, :, 0]) / fin.height, 0.0, 1.0)
+        clearance = np.clip((np.abs(across) - major_radii[:, :, 0]) / height, 0.0, 1.0)
         mid_surface = (
             centers
             - (minor_radii + 0.5 * fin.thickness - embed) * minor_axes
@@ -130,6 +136,7 @@ def BuildClumpPlate(
     s = (normalised_s - 0.5) * width
     r = (np.asarray(plate.deformation.edge_profile)[:, None] * normalised_r - 0.5) * height
     offsets = PlateOffsets(plate.deformation, normalised_s, normalised_r, height)
+    offsets *= clump_size / REFERENCE_CLUMP_SIZE
     local = np.stack([s, r, offsets], axis=2)
     rotation = np.asarray(plate.rotation).reshape(3, 3)
     translation = np.array(

@@ -41,7 +41,7 @@ def ComputeMeshMassProperties(
     six_volumes = np.einsum("ij,ij->i", a, np.cross(b, c))
     volume = six_volumes.sum() / 6.0
     if not volume > 0.0:
-        raise ValueError(f"mesh encloses a non-positive volume ({volume!r} m^3)")
+        raise ValueError(f"mesh encloses a non-positive volume ({float(volume):.3g} m^3)")
     corner_sums = a + b + c
     first_moment = (six_volumes[:, None] * corner_sums).sum(axis=0) / 24.0
     center_of_mass = first_moment / volume

@@ -84,12 +84,22 @@ def WriteVisualObj(
 
 
 def WriteHullObj(path: pathlib.Path, hull: HullMesh) -> None:
-    """Writes a convex collision hull as an untextured OBJ."""
+    """Writes a convex collision hull as an untextured OBJ with flat face normals.
+
+    Drake's convex collision shapes ignore the normals; they let the hull be shown as a visual.
+    """
+    corners = hull.vertices[hull.faces]
+    face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    face_normals /= np.linalg.norm(face_normals, axis=1, keepdims=True)
     lines = [
         "# scrapsort scrap piece convex collision hull",
         "o hull",
         *_Rows("v", hull.vertices),
-        *(f"f {a} {b} {c}" for a, b, c in hull.faces + 1),
+        *_Rows("vn", face_normals),
+        *(
+            f"f {a}//{normal} {b}//{normal} {c}//{normal}"
+            for normal, (a, b, c) in enumerate(hull.faces + 1, start=1)
+        ),
     ]
     path.write_text("\n".join(lines) + "\n")
 
