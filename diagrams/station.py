@@ -92,7 +92,8 @@ def CameraIntrinsics(scenario: Scenario) -> CameraInfo:
 def _AddWorkspace(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
                   layout: StationLayout) -> None:
     tray = scenario.tray
-    parser.AddModelsFromString(TableSdf(), "sdf")
+    (table_instance,) = parser.AddModelsFromString(TableSdf(), "sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table", table_instance))
     tray_sdf = StaticModelSdf(
         "tray",
         OpenBoxParts(tray.inner_width, tray.wall_height, tray.floor_thickness),

@@ -9,6 +9,12 @@ import dataclasses
 # Point contact stiffness of the rigid workspace surfaces, N/m. Without it Drake derives a soft
 # default from the plant's masses, and a piece squeezed by the pads sinks through the tray.
 RIGID_SURFACE_STIFFNESS = 1.0e6
+# Compliant hydroelastic modulus of the workspace surfaces, Pa. The pieces meet them over
+# hydroelastic patches: point contact between boxes and convex meshes is unreliable in Drake
+# 1.51 (a resting piece sinks through the floor).
+SURFACE_HYDROELASTIC_MODULUS = 5.0e7
+# How far a tray or bin floor reaches below its frame, m (see OpenBoxParts).
+FLOOR_DEPTH_BELOW = 0.03
 
 _BOX_TEMPLATE = """
       <visual name="{name}">
@@ -23,6 +29,8 @@ _BOX_TEMPLATE = """
           <drake:mu_dynamic>{friction}</drake:mu_dynamic>
           <drake:mu_static>{friction}</drake:mu_static>
           <drake:point_contact_stiffness>{stiffness}</drake:point_contact_stiffness>
+          <drake:compliant_hydroelastic/>
+          <drake:hydroelastic_modulus>{modulus}</drake:hydroelastic_modulus>
         </drake:proximity_properties>
       </collision>"""
 
@@ -52,6 +60,7 @@ def StaticModelSdf(
             rgba=rgba_text,
             friction=f"{friction:g}",
             stiffness=f"{RIGID_SURFACE_STIFFNESS:g}",
+            modulus=f"{SURFACE_HYDROELASTIC_MODULUS:g}",
         )
         for box in boxes
     )
@@ -70,13 +79,16 @@ def OpenBoxParts(
 ) -> list[Box]:
     """A square open box: floor with its top at z = thickness, and four walls around it.
 
-    The frame is at the middle of the floor's underside.
+    The frame is at the middle of the floor's underside. The floor's collision box reaches
+    ``FLOOR_DEPTH_BELOW`` under the frame (into the table) so that a piece pressed hard into it
+    is pushed back up rather than through it.
     """
     outer = inner_width + 2 * thickness
     wall_center_z = thickness + wall_height / 2
     offset = inner_width / 2 + thickness / 2
     return [
-        Box("floor", (0, 0, thickness / 2), (outer, outer, thickness)),
+        Box("floor", (0, 0, (thickness - FLOOR_DEPTH_BELOW) / 2),
+            (outer, outer, thickness + FLOOR_DEPTH_BELOW)),
         Box("wall_pos_x", (offset, 0, wall_center_z), (thickness, outer, wall_height)),
         Box("wall_neg_x", (-offset, 0, wall_center_z), (thickness, outer, wall_height)),
         Box("wall_pos_y", (0, offset, wall_center_z), (inner_width, thickness, wall_height)),

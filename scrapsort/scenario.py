@@ -179,12 +179,13 @@ class Scenario:
     num_pieces: int = 20
     # The scrap batch: classes, sizes, appearance.
     scrap: ScrapConfig = dataclasses.field(default_factory=ScrapConfig)
-    # Physics: discrete SAP plant, point contact.
+    # Physics: discrete SAP plant; point contact everywhere except between the compliant
+    # gripper pads and the pieces (hydroelastic patches).
     plant_config: MultibodyPlantConfig = dataclasses.field(
         default_factory=lambda: MultibodyPlantConfig(
             time_step=0.002,
             discrete_contact_approximation="sap",
-            contact_model="point",
+            contact_model="hydroelastic_with_fallback",
         )
     )
     tray: TrayConfig = dataclasses.field(default_factory=TrayConfig)

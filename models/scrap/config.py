@@ -43,6 +43,15 @@ class ScrapConfig:
     friction: float = 0.5
     # Hunt-Crossley dissipation [s/m] of the collision geometry; negative leaves it unset.
     hunt_crossley_dissipation: float = -1.0
+    # Point contact stiffness [N/m] of the collision geometry; negative leaves it unset. Drake's
+    # default, derived from the plant's masses, is so soft that pads squeezing a piece push it
+    # through the tray floor.
+    point_contact_stiffness: float = 2.0e5
+    # Compliant hydroelastic modulus [Pa] of the collision hulls; zero or negative declares no
+    # hydroelastic properties. With the "hydroelastic_with_fallback" contact model the pieces
+    # then touch the tray, each other and the pads over contact patches. (Drake 1.51's point
+    # contact between convex meshes and boxes lets a resting piece sink through the floor.)
+    hydroelastic_modulus: float = 1.0e7
     # Prefix of the model names; pieces are named "<prefix>_000", "<prefix>_001", ...
     model_name_prefix: str = "scrap"
     # Side length in pixels of the square texture generated per material of a piece.
@@ -108,6 +117,8 @@ def ValidateScrapConfig(config: ScrapConfig) -> None:
     if config.friction < 0.0:
         raise ValueError(f"friction must be non-negative, got {config.friction!r}")
     _RequireFinite("hunt_crossley_dissipation", config.hunt_crossley_dissipation)
+    _RequireFinite("point_contact_stiffness", config.point_contact_stiffness)
+    _RequireFinite("hydroelastic_modulus", config.hydroelastic_modulus)
     if not config.model_name_prefix or not config.model_name_prefix.isidentifier():
         raise ValueError(
             f"model_name_prefix must be a non-empty identifier, got {config.model_name_prefix!r}"

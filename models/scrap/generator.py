@@ -124,13 +124,12 @@ def _WritePiece(
         texture = MakeMaterialTexture(
             material, look, config.appearance, config.texture_size, look_rng
         )
-        WritePng(folder / f"texture_{material.name}.png", texture)
-        WriteMtl(
-            folder / f"visual_{material.name}.mtl", material.name, f"texture_{material.name}.png"
-        )
-        obj_name = f"visual_{material.name}.obj"
-        WriteVisualObj(folder / obj_name, part.mesh, f"visual_{material.name}.mtl", material.name)
-        visuals.append((f"visual_{material.name}", obj_name))
+        stem = f"visual_{material.name}"
+        texture_name = f"texture_{material.name}.png"
+        WritePng(folder / texture_name, texture)
+        WriteMtl(folder / f"{stem}.mtl", material.name, texture_name)
+        WriteVisualObj(folder / f"{stem}.obj", part.mesh, f"{stem}.mtl", material.name)
+        visuals.append((stem, f"{stem}.obj"))
     collisions = []
     for index, hull in enumerate(body.hulls):
         collisions.append(f"collision_{index}.obj")
@@ -146,6 +145,8 @@ def _WritePiece(
             collisions=tuple(collisions),
             friction=config.friction,
             hunt_crossley_dissipation=config.hunt_crossley_dissipation,
+            point_contact_stiffness=config.point_contact_stiffness,
+            hydroelastic_modulus=config.hydroelastic_modulus,
         ),
     )
     entry = {

@@ -7,6 +7,12 @@ from scipy.spatial import ConvexHull
 
 # Drake's point contact against convex meshes stays fast with small hulls.
 MAX_HULL_VERTICES = 100
+# Points are snapped to a grid of this pitch before the hull is taken, m. Nearly coincident
+# corners otherwise make sliver triangles, and Drake's compliant hydroelastic volume mesh of the
+# hull (a tetrahedron from each face to the centroid) then has degenerate elements.
+HULL_SNAP_PITCH = 2.5e-4
+# Faces whose tetrahedron to the centroid is thinner than this are merged away, m.
+MINIMUM_FACE_HEIGHT = 2.0e-4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -26,8 +32,9 @@ def ComputeConvexHullMesh(points: np.ndarray) -> HullMesh:
         ValueError: If the points are degenerate (flat) or the hull has more than
             MAX_HULL_VERTICES corners.
     """
-    points = np.asarray(points, dtype=float)
-    hull = ConvexHull(points)
+    points = np.unique(np.round(np.asarray(points, dtype=float) / HULL_SNAP_PITCH), axis=0)
+    points = points * HULL_SNAP_PITCH
+    hull = ConvexHull(points, qhull_options=f"Qt C{MINIMUM_FACE_HEIGHT}")
     corner_indices = np.sort(hull.vertices)
     if corner_indices.size > MAX_HULL_VERTICES:
         raise ValueError(

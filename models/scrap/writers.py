@@ -122,6 +122,10 @@ class SdfContents:
     friction: float
     # Hunt-Crossley dissipation [s/m]; negative leaves it out.
     hunt_crossley_dissipation: float
+    # Point contact stiffness [N/m]; negative leaves it out (Drake then derives a default).
+    point_contact_stiffness: float = -1.0
+    # Compliant hydroelastic modulus [Pa] of the hulls; zero or negative leaves them point-only.
+    hydroelastic_modulus: float = -1.0
 
 
 def WriteSdf(path: pathlib.Path, contents: SdfContents) -> None:
@@ -145,6 +149,18 @@ def WriteSdf(path: pathlib.Path, contents: SdfContents) -> None:
         proximity.append(
             f"          <drake:hunt_crossley_dissipation>{dissipation}"
             "</drake:hunt_crossley_dissipation>"
+        )
+    if contents.hydroelastic_modulus > 0.0:
+        modulus = _Float(contents.hydroelastic_modulus)
+        proximity.append("          <drake:compliant_hydroelastic/>")
+        proximity.append(
+            f"          <drake:hydroelastic_modulus>{modulus}</drake:hydroelastic_modulus>"
+        )
+    if contents.point_contact_stiffness >= 0.0:
+        stiffness = _Float(contents.point_contact_stiffness)
+        proximity.append(
+            f"          <drake:point_contact_stiffness>{stiffness}"
+            "</drake:point_contact_stiffness>"
         )
     proximity.append("        </drake:proximity_properties>")
     lines = [

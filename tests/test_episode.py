@@ -1,0 +1,66 @@
+"""Short sort episodes end to end: pieces end in their bins, the run folder is complete, and the
+same seed gives the same episode."""
+
+import json
+
+import pytest
+
+from scrapsort.episode import RunEpisode
+from scrapsort.scenario import LoadScenario
+
+
+@pytest.fixture(scope="module")
+def short_episode(tmp_path_factory):
+    """A 3-piece oracle episode with its replay recorded."""
+    out = tmp_path_factory.mktemp("episode")
+    scenario = LoadScenario(name_or_file="small", overrides="{num_pieces: 3, random_seed: 1}")
+    summary = RunEpisode(scenario, out, record_replay=True, show_progress=False,
+                         cache_dir=tmp_path_factory.mktemp("cache"))
+    return out, summary
+
+
+def test_short_episode_sorts_every_piece_into_its_bin(short_episode):
+    _, summary = short_episode
+    assert summary.pieces_total == 3
+    assert summary.pieces_sorted_correctly == 3
+    assert summary.pieces_in_wrong_bin == 0
+    assert summary.pieces_left == 0
+    assert summary.end_reason == "workspace_empty"
+
+
+def test_run_folder_holds_journal_summary_and_replay(short_episode):
+    out, summary = short_episode
+    records = [json.loads(line) for line in (out / "episode.jsonl").read_text().splitlines()]
+    assert len(records) == summary.actions
+    for record in records:
+        for key in ("start_time", "action_type", "parameters", "confidence", "outcome",
+                    "failure_cause", "peak_finger_contact_force", "pieces_moved"):
+            assert key in record
+    sorted_records = [r for r in records if r["outcome"] == "sorted_correctly"]
+    assert len(sorted_records) == 3
+    assert all(r["peak_finger_contact_force"] > 0 for r in sorted_records)
+    saved = json.loads((out / "summary.json").read_text())
+    for key in ("actions", "grasps", "pushes", "pieces_total", "pieces_sorted_correctly",
+                "pieces_in_wrong_bin", "pieces_left", "sim_time_s", "wall_time_s",
+                "real_time_factor"):
+        assert key in saved
+    html = (out / "replay.html").read_text()
+    assert "<html" in html.lower()
+    # The recording's animation is embedded in the page (meshcat's "animation" command).
+    assert "animation" in html
+    assert len(html) > 100_000
+
+
+def test_same_seed_same_episode(tmp_path):
+    scenario = LoadScenario(name_or_file="small", overrides="{num_pieces: 2, random_seed: 3}")
+    summaries = []
+    journals = []
+    for attempt in range(2):
+        out = tmp_path / f"run{attempt}"
+        summary = RunEpisode(scenario, out, record_replay=False, show_progress=False,
+                             cache_dir=tmp_path / "cache")
+        summaries.append({k: v for k, v in summary.__dict__.items()
+                          if k not in ("wall_time_s", "real_time_factor")})
+        journals.append((out / "episode.jsonl").read_text())
+    assert summaries[0] == summaries[1]
+    assert journals[0] == journals[1]
