@@ -1,6 +1,5 @@
 """Gravity compensation of the UR5, as its controller does, fed forward into the joint servo."""
 
-import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant

@@ -11,6 +11,7 @@ import pathlib
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
 from diagrams.station import (
@@ -133,8 +134,14 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
 
     control_plant = MakeControlPlant(scenario)
     gripper = plant.GetModelInstanceByName("robotiq_2f85")
-    finger_bodies = {int(plant.GetBodyByName(name, gripper).index())
-                     for name in ("left_finger", "right_finger")}
+    fingers = [plant.GetBodyByName(name, gripper) for name in ("left_finger", "right_finger")]
+    finger_geometries = {geometry for finger in fingers
+                         for geometry in plant.GetCollisionGeometriesForBody(finger)}
+    piece_geometries = {
+        geometry for piece in tracked
+        for geometry in plant.GetCollisionGeometriesForBody(
+            plant.get_body(BodyIndex(piece.body_index)))
+    }
     brush = plant.GetBodyByName("brush")
     geometry = PrimitiveGeometry(
         floor_height=layout.tray_floor_height,
@@ -145,7 +152,8 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     )
     planner = builder.AddNamedSystem(
         "planner",
-        Planner(pieces=tracked, finger_bodies=finger_bodies,
+        Planner(pieces=tracked, finger_bodies={int(finger.index()) for finger in fingers},
+                finger_geometries=finger_geometries, piece_geometries=piece_geometries,
                 brush_body_index=int(brush.index()),
                 regions=WorkspaceRegionsFromScenario(scenario), geometry=geometry,
                 episode=scenario.episode, initial_settle_time=scenario.pile.settle_time),

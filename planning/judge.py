@@ -75,10 +75,20 @@ def MaximumPieceSpeed(body_velocities, pieces: list[TrackedPiece]) -> float:
     )
 
 
-def FingerContactForces(contact_results: ContactResults, finger_bodies: set[int],
-                        piece_bodies: set[int]) -> float:
-    """The largest point contact force between a finger and a piece, N (point contact)."""
+def FingerContactForce(contact_results: ContactResults, finger_geometries: set,
+                       piece_geometries: set, finger_bodies: set[int],
+                       piece_bodies: set[int]) -> float:
+    """The largest contact force between a finger and a piece, N.
+
+    Hydroelastic patches are matched by geometry id; point contacts (the fallback) by body.
+    """
     largest = 0.0
+    for i in range(contact_results.num_hydroelastic_contacts()):
+        info = contact_results.hydroelastic_contact_info(i)
+        surface = info.contact_surface()
+        ids = {surface.id_M(), surface.id_N()}
+        if ids & finger_geometries and ids & piece_geometries:
+            largest = max(largest, float(np.linalg.norm(info.F_Ac_W().translational())))
     for i in range(contact_results.num_point_pair_contacts()):
         info = contact_results.point_pair_contact_info(i)
         a, b = int(info.bodyA_index()), int(info.bodyB_index())

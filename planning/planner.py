@@ -19,8 +19,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from planning.actions import Action, ActionRecord, GraspAction, Outcome, PushAction
 from planning.judge import (
     TRAY,
+    FingerContactForce,
     JudgeAction,
-    FingerContactForces,
     MaximumPieceSpeed,
     PiecePositions,
     TrackedPiece,
@@ -81,13 +81,15 @@ class Planner(LeafSystem):
     """
 
     def __init__(self, *, pieces: list[TrackedPiece], finger_bodies: set[int],
-                 brush_body_index: int, regions: WorkspaceRegions,
-                 geometry: PrimitiveGeometry, episode: EpisodeConfig,
+                 finger_geometries: set, piece_geometries: set, brush_body_index: int,
+                 regions: WorkspaceRegions, geometry: PrimitiveGeometry, episode: EpisodeConfig,
                  initial_settle_time: float):
         super().__init__()
         self._pieces = list(pieces)
         self._piece_bodies = {piece.body_index for piece in pieces}
         self._finger_bodies = set(finger_bodies)
+        self._finger_geometries = set(finger_geometries)
+        self._piece_geometries = set(piece_geometries)
         self._brush_body_index = brush_body_index
         self._regions = regions
         self._geometry = geometry
@@ -165,7 +167,8 @@ class Planner(LeafSystem):
         time = context.get_time()
         plan = state.plan
         contacts = self._contact_results.Eval(context)
-        force = FingerContactForces(contacts, self._finger_bodies, self._piece_bodies)
+        force = FingerContactForce(contacts, self._finger_geometries, self._piece_geometries,
+                                   self._finger_bodies, self._piece_bodies)
         updates = {"peak_force": max(state.peak_force, force)}
         close = plan.phases.get("close")
         if close is not None and time < close[0]:

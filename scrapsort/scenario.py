@@ -99,7 +99,7 @@ class ArmConfig:
 @dataclasses.dataclass
 class GripperConfig:
     # Grip force limit between the pads, N (2F-85: 20 to 235 N).
-    grip_force: float = 40.0
+    grip_force: float = 25.0
     # Closing and opening speed of the pads, m/s of opening (2F-85: 0.02 to 0.15).
     speed: float = 0.15
     # Stiffness and damping of the finger position servo, N/m and N s/m.

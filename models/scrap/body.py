@@ -41,6 +41,8 @@ class PieceBody:
     inertia: np.ndarray
     # Extents of the piece along the body axes [m].
     extents: np.ndarray
+    # The material of each hull, in the order of ``hulls``.
+    hull_materials: tuple[str, ...] = ()
 
 
 def _MassPropertiesOfParts(parts: list[MaterialPart]) -> MassProperties:
@@ -133,6 +135,9 @@ def BuildPieceBody(design: PieceDesign, longest_dimension: float) -> PieceBody:
         mass=body_properties.mass,
         inertia=inertia,
         extents=extents,
+        hull_materials=tuple(
+            part.material for part in body_parts for _ in part.hull_point_sets
+        ),
     )
 
 

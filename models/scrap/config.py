@@ -51,7 +51,12 @@ class ScrapConfig:
     # hydroelastic properties. With the "hydroelastic_with_fallback" contact model the pieces
     # then touch the tray, each other and the pads over contact patches. (Drake 1.51's point
     # contact between convex meshes and boxes lets a resting piece sink through the floor.)
-    hydroelastic_modulus: float = 1.0e7
+    hydroelastic_modulus: float = 2.0e8
+    # Materials whose hulls are rigid hydroelastic instead: the 1 mm aluminium fins, whose
+    # compliant pressure field would be too thin to stop a descending pad passing through.
+    rigid_hydroelastic_materials: list[str] = dataclasses.field(
+        default_factory=lambda: ["aluminium"]
+    )
     # Prefix of the model names; pieces are named "<prefix>_000", "<prefix>_001", ...
     model_name_prefix: str = "scrap"
     # Side length in pixels of the square texture generated per material of a piece.

@@ -147,6 +147,8 @@ def _WritePiece(
             hunt_crossley_dissipation=config.hunt_crossley_dissipation,
             point_contact_stiffness=config.point_contact_stiffness,
             hydroelastic_modulus=config.hydroelastic_modulus,
+            rigid_hulls=tuple(material in config.rigid_hydroelastic_materials
+                              for material in body.hull_materials),
         ),
     )
     entry = {

@@ -126,6 +126,20 @@ class SdfContents:
     point_contact_stiffness: float = -1.0
     # Compliant hydroelastic modulus [Pa] of the hulls; zero or negative leaves them point-only.
     hydroelastic_modulus: float = -1.0
+    # Per hull (same order as ``collisions``): whether it is rigid hydroelastic instead.
+    rigid_hulls: tuple[bool, ...] = ()
+
+
+def _HydroelasticLines(modulus: float, rigid: bool) -> list[str]:
+    """The hydroelastic declaration of one hull (none if the modulus is not positive)."""
+    if modulus <= 0.0:
+        return []
+    if rigid:
+        return ["          <drake:rigid_hydroelastic/>"]
+    return [
+        "          <drake:compliant_hydroelastic/>",
+        f"          <drake:hydroelastic_modulus>{_Float(modulus)}</drake:hydroelastic_modulus>",
+    ]
 
 
 def WriteSdf(path: pathlib.Path, contents: SdfContents) -> None:
@@ -150,19 +164,13 @@ def WriteSdf(path: pathlib.Path, contents: SdfContents) -> None:
             f"          <drake:hunt_crossley_dissipation>{dissipation}"
             "</drake:hunt_crossley_dissipation>"
         )
-    if contents.hydroelastic_modulus > 0.0:
-        modulus = _Float(contents.hydroelastic_modulus)
-        proximity.append("          <drake:compliant_hydroelastic/>")
-        proximity.append(
-            f"          <drake:hydroelastic_modulus>{modulus}</drake:hydroelastic_modulus>"
-        )
     if contents.point_contact_stiffness >= 0.0:
         stiffness = _Float(contents.point_contact_stiffness)
         proximity.append(
             f"          <drake:point_contact_stiffness>{stiffness}"
             "</drake:point_contact_stiffness>"
         )
-    proximity.append("        </drake:proximity_properties>")
+    closing = "        </drake:proximity_properties>"
     lines = [
         '<?xml version="1.0"?>',
         '<sdf version="1.9" xmlns:drake="http://drake.mit.edu">',
@@ -183,6 +191,7 @@ def WriteSdf(path: pathlib.Path, contents: SdfContents) -> None:
             "      </visual>",
         ]
     for index, file_name in enumerate(contents.collisions):
+        rigid = index < len(contents.rigid_hulls) and contents.rigid_hulls[index]
         lines += [
             f'      <collision name="collision_{index}">',
             "        <geometry>",
@@ -192,6 +201,8 @@ def WriteSdf(path: pathlib.Path, contents: SdfContents) -> None:
             "          </mesh>",
             "        </geometry>",
             *proximity,
+            *_HydroelasticLines(contents.hydroelastic_modulus, rigid),
+            closing,
             "      </collision>",
         ]
     lines += ["    </link>", "  </model>", "</sdf>"]

@@ -16,8 +16,8 @@ from planning.policies.piece_geometry import (
     LocalMajorAxisAngle,
     NearestOtherDistances,
     PointsInRectangle,
-    SeePieces,
     SeenPiece,
+    SeePieces,
 )
 from scrapsort.scenario import MotionConfig, OracleConfig
 
@@ -37,6 +37,28 @@ class GraspCandidate:
     point: np.ndarray
     theta: float
     clearance: float
+
+
+# Gaps between neighbouring points wider than this split a piece into separate sections, m.
+SECTION_GAP = 0.003
+# The widest section the oracle closes on, m: a tube (up to about 18 mm across when crushed)
+# but not a tube with a fin sticking out, whose fin a descending pad would land on.
+MAXIMUM_SECTION_HALF_WIDTH = 0.012
+# How far the section's middle may stand off the line between its ends along the pads, m
+# (the inside of a bend would wedge a pad); the ends may differ by twice as much.
+MAXIMUM_SECTION_CURVATURE = 0.002
+# Grasp points tried per piece, at least this far apart, m.
+MAXIMUM_GRASP_POINTS = 8
+GRASP_POINT_SPACING = 0.006
+
+
+def _IsOneSection(offsets: np.ndarray, maximum_half_width: float) -> bool:
+    """Whether points at these offsets along the closing axis form one section around 0."""
+    if len(offsets) == 0:
+        return False
+    ordered = np.sort(offsets)
+    gaps = np.flatnonzero(np.diff(ordered) > SECTION_GAP)
+    return len(gaps) == 0 and ordered[0] > -maximum_half_width and ordered[-1] < maximum_half_width
 
 
 class OraclePolicy:
@@ -66,49 +88,71 @@ class OraclePolicy:
                    observation: Observation) -> GraspCandidate | None:
         clearances = NearestOtherDistances(pieces)
         all_xy = np.vstack([piece.xy for piece in pieces])
-        owners = np.concatenate([np.full(len(piece.xy), i) for i, piece in enumerate(pieces)])
         candidates = []
         for index in np.argsort(-clearances):
             if clearances[index] < self._oracle.isolation_clearance:
                 break
-            candidate = self._GraspOnPiece(int(index), pieces[index], all_xy, owners,
-                                           observation, float(clearances[index]))
+            candidate = self._GraspOnPiece(int(index), pieces[index], all_xy, observation,
+                                           float(clearances[index]))
             if candidate is not None:
                 candidates.append(candidate)
                 break
         return candidates[0] if candidates else None
 
     def _GraspOnPiece(self, index: int, piece: SeenPiece, all_xy: np.ndarray,
-                      owners: np.ndarray, observation: Observation,
-                      clearance: float) -> GraspCandidate | None:
-        """A grasp whose pads land on free floor and whose jaws span the piece locally."""
+                      observation: Observation, clearance: float) -> GraspCandidate | None:
+        """A grasp whose pads land on free floor and close on one straight section.
+
+        Grasp points are tried from the piece's centroid outwards; at each, the pads close
+        across the local major axis, or up to 90 degrees off it.
+        """
         opening = self._motion.pregrasp_opening
-        point = piece.xy[np.argmin(np.linalg.norm(piece.xy - piece.centroid_xy, axis=1))]
-        major = LocalMajorAxisAngle(piece.xy, point, radius=0.015)
-        for offset in GRASP_ANGLE_OFFSETS:
-            theta = major + np.pi / 2 + offset  # The pads close across the major axis.
-            closing = np.array([np.cos(theta), np.sin(theta)])
-            # The piece between the jaws must fit the opening with a margin.
-            between = PointsInRectangle(piece.xy, point, theta, opening / 2, PAD_HALF_LENGTH)
-            extent = piece.xy[between] @ closing - point @ closing
-            if len(extent) and np.abs(extent).max() > opening / 2 - 0.008:
+        order = np.argsort(np.linalg.norm(piece.xy - piece.centroid_xy, axis=1))
+        tried: list[np.ndarray] = []
+        for point in piece.xy[order]:
+            if len(tried) == MAXIMUM_GRASP_POINTS:
+                break
+            if any(np.linalg.norm(point - other) < GRASP_POINT_SPACING for other in tried):
                 continue
-            pads_free = True
-            for side in (-1.0, 1.0):
-                pad_center = point + side * (opening / 2 + PAD_THICKNESS / 2) * closing
-                if not observation.workspace.Contains(pad_center, margin=0.008)[0]:
-                    pads_free = False
-                    break
-                occupied = PointsInRectangle(all_xy, pad_center, theta,
-                                             PAD_THICKNESS / 2 + 0.004, PAD_HALF_LENGTH + 0.004)
-                if occupied.any():
-                    pads_free = False
-                    break
-            if pads_free:
-                return GraspCandidate(piece_index=index, point=point,
-                                      theta=float(np.arctan2(closing[1], closing[0])),
-                                      clearance=clearance)
+            tried.append(point)
+            major = LocalMajorAxisAngle(piece.xy, point, radius=0.015)
+            for offset in GRASP_ANGLE_OFFSETS:
+                theta = major + np.pi / 2 + offset  # The pads close across the major axis.
+                if self._PadsFit(point, theta, all_xy, observation, opening):
+                    return GraspCandidate(piece_index=index, point=point,
+                                          theta=float(np.arctan2(np.sin(theta), np.cos(theta))),
+                                          clearance=clearance)
         return None
+
+    @staticmethod
+    def _PadsFit(point: np.ndarray, theta: float, all_xy: np.ndarray,
+                 observation: Observation, opening: float) -> bool:
+        """Whether pads closing across theta at point meet one straight, narrow section.
+
+        What lies in the pads' swept path must be one contiguous section around the grasp
+        point (no second arm of a bent piece, no fin, no neighbour for a pad to close on),
+        narrower than MAXIMUM_SECTION_HALF_WIDTH on each side, and straight along the pads
+        (the inside of a bend would wedge a pad).
+        """
+        closing = np.array([np.cos(theta), np.sin(theta)])
+        along = np.array([-closing[1], closing[0]])
+        swept = PointsInRectangle(all_xy, point, theta, opening / 2 + PAD_THICKNESS,
+                                  PAD_HALF_LENGTH + 0.003)
+        offsets = (all_xy[swept] - point) @ closing
+        if not _IsOneSection(offsets, maximum_half_width=MAXIMUM_SECTION_HALF_WIDTH):
+            return False
+        positions = (all_xy[swept] - point) @ along
+        slices = (positions < -PAD_HALF_LENGTH / 2, np.abs(positions) <= PAD_HALF_LENGTH / 4,
+                  positions > PAD_HALF_LENGTH / 2)
+        if all(mask.any() for mask in slices):
+            start, middle, end = (offsets[mask].mean() for mask in slices)
+            bend = abs((start + end) / 2 - middle)
+            if bend > MAXIMUM_SECTION_CURVATURE or abs(end - start) > 2 * MAXIMUM_SECTION_CURVATURE:
+                return False
+        pad_centers = [point + side * (opening / 2 + PAD_THICKNESS / 2) * closing
+                       for side in (-1.0, 1.0)]
+        return all(observation.workspace.Contains(center, margin=0.008)[0]
+                   for center in pad_centers)
 
     def _Push(self, pieces: list[SeenPiece], observation: Observation,
               rng: np.random.Generator) -> PushAction:
