@@ -93,8 +93,9 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
     planner_context = setup.planner.GetMyContextFromRoot(context)
     visualizer = None
     if meshcat is not None:
-        visualizer = setup.station.GetSubsystemByName("meshcat_visualizer(illustration)")
-        visualizer.StartRecording(set_visualizations_while_recording=False)
+        (visualizer,) = [system for system in setup.station.GetSystems()
+                         if system.get_name().startswith("meshcat_visualizer")]
+        visualizer.StartRecording(set_transforms_while_recording=False)
 
     wall_start = time.perf_counter()
     simulator.Initialize()
