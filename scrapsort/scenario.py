@@ -149,7 +149,7 @@ class MotionConfig:
 @dataclasses.dataclass
 class OracleConfig:
     # Clearance, m, that a piece needs around it to count as isolated for the fingers.
-    isolation_clearance: float = 0.025
+    isolation_clearance: float = 0.008
     # Minimum mask area, pixels, of a piece worth grasping.
     minimum_mask_pixels: int = 30
 
@@ -183,7 +183,7 @@ class Scenario:
     # gripper pads and the pieces (hydroelastic patches).
     plant_config: MultibodyPlantConfig = dataclasses.field(
         default_factory=lambda: MultibodyPlantConfig(
-            time_step=0.002,
+            time_step=0.004,
             discrete_contact_approximation="sap",
             contact_model="hydroelastic_with_fallback",
         )

@@ -44,9 +44,9 @@ SECTION_GAP = 0.003
 # The widest section the oracle closes on, m: a tube (up to about 18 mm across when crushed)
 # but not a tube with a fin sticking out, whose fin a descending pad would land on.
 MAXIMUM_SECTION_HALF_WIDTH = 0.012
-# How far the section's middle may stand off the line between its ends along the pads, m
-# (the inside of a bend would wedge a pad); the ends may differ by twice as much.
-MAXIMUM_SECTION_CURVATURE = 0.002
+# How much nearer a pad the section's ends may be than its middle, m: more, and the pad would
+# close into the inside of a bend and wedge there.
+MAXIMUM_SECTION_CURVATURE = 0.0015
 # Grasp points tried per piece, at least this far apart, m.
 MAXIMUM_GRASP_POINTS = 8
 GRASP_POINT_SPACING = 0.006
@@ -145,10 +145,12 @@ class OraclePolicy:
         slices = (positions < -PAD_HALF_LENGTH / 2, np.abs(positions) <= PAD_HALF_LENGTH / 4,
                   positions > PAD_HALF_LENGTH / 2)
         if all(mask.any() for mask in slices):
-            start, middle, end = (offsets[mask].mean() for mask in slices)
-            bend = abs((start + end) / 2 - middle)
-            if bend > MAXIMUM_SECTION_CURVATURE or abs(end - start) > 2 * MAXIMUM_SECTION_CURVATURE:
-                return False
+            for side in (-1.0, 1.0):
+                # Where each pad first touches, from its ends to its middle: if the ends touch
+                # well before the middle, the pad closes into a concave bend and wedges there.
+                start, middle, end = (float(np.max(side * offsets[mask])) for mask in slices)
+                if (start + end) / 2 - middle > MAXIMUM_SECTION_CURVATURE:
+                    return False
         pad_centers = [point + side * (opening / 2 + PAD_THICKNESS / 2) * closing
                        for side in (-1.0, 1.0)]
         return all(observation.workspace.Contains(center, margin=0.008)[0]

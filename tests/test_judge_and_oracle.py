@@ -1,0 +1,111 @@
+"""Outcome judging and the oracle's choices on hand-made scenes."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.sensors import CameraInfo
+
+from perception.camera_geometry import CameraModel
+from perception.detections import BoundingBox, Detection
+from planning.actions import GraspAction, Outcome, PushAction
+from planning.judge import JudgeAction, Region, TrackedPiece, WorkspaceRegions
+from planning.motion import ClosingAxisAngle, MotionBuilder, TopDownGripperPose
+from planning.policies.base import Observation, WorkspaceBounds
+from planning.policies.oracle import OraclePolicy
+from scrapsort.scenario import MotionConfig, OracleConfig
+
+PIECES = [TrackedPiece("a", "Cu", 1), TrackedPiece("b", "CuAl", 2)]
+REGIONS = WorkspaceRegions(
+    tray=Region((0.45, 0.0), 0.23, -0.01, 0.09),
+    bins={"Cu": Region((0.05, 0.4), 0.085, -0.01, 0.08),
+          "CuAl": Region((0.05, -0.4), 0.085, -0.01, 0.08)},
+    held_height=0.09,
+)
+
+
+def _Judge(after: list[str], held=(), approach_force=0.0, action_type="grasp"):
+    before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
+    moved = before + np.array([[0.1, 0, 0], [0.1, 0, 0]])
+    return JudgeAction(action_type=action_type, pieces=PIECES,
+                       locations_before=["tray", "tray"], locations_after=after,
+                       positions_before=before, positions_after=moved,
+                       held_after_lift=list(held), approach_contact_force=approach_force,
+                       collision_force=2.0)
+
+
+@pytest.mark.parametrize("after, held, force, outcome", [
+    (["bin:Cu", "tray"], (), 0.0, Outcome.SORTED_CORRECTLY),
+    (["bin:CuAl", "tray"], (), 0.0, Outcome.WRONG_BIN),
+    (["bin:Cu", "bin:Cu"], (), 0.0, Outcome.MULTI_PICK),
+    (["tray", "tray"], ("a",), 0.0, Outcome.DROPPED_IN_TRANSIT),
+    (["tray", "tray"], (), 5.0, Outcome.COLLISION),
+    (["tray", "tray"], (), 0.0, Outcome.MISSED),
+])
+def test_grasp_outcomes(after, held, force, outcome):
+    assert _Judge(after, held, force).outcome == outcome
+
+
+def test_push_outcomes_and_locations():
+    assert _Judge(["tray", "out"], action_type="push").outcome == Outcome.PUSHED_OUT
+    assert _Judge(["tray", "tray"], action_type="push").outcome == Outcome.PUSHED
+    assert REGIONS.Locate(np.array([0.05, 0.42, 0.02])) == "bin:Cu"
+    assert REGIONS.Locate(np.array([0.45, 0.1, 0.015])) == "tray"
+    assert REGIONS.Locate(np.array([0.45, 0.1, 0.2])) == "held"
+    assert REGIONS.Locate(np.array([0.9, 0.1, 0.0])) == "out"
+
+
+def test_top_down_pose_and_motion_plan():
+    X = TopDownGripperPose(0.4, 0.1, 0.2, 0.3)
+    np.testing.assert_allclose(X.rotation().matrix()[:, 2], [0, 0, -1], atol=1e-12)
+    assert ClosingAxisAngle(X) == pytest.approx(0.3)
+    builder = MotionBuilder(1.0, X, 0.08)
+    builder.MoveTo(TopDownGripperPose(0.5, 0.1, 0.2, 0.3), 2.0, "move")
+    builder.SetOpening(0.0)
+    builder.Hold(0.5, "close")
+    plan = builder.Build()
+    assert plan.phases == {"move": (1.0, 3.0), "close": (3.0, 3.5)}
+    np.testing.assert_allclose(plan.PoseAt(2.0).translation(), [0.45, 0.1, 0.2], atol=1e-9)
+    assert plan.OpeningAt(2.9) == 0.08 and plan.OpeningAt(3.1) == 0.0
+
+
+# A synthetic overhead view: a camera 0.77 m above a flat floor, rectangular piece masks.
+CAMERA = CameraModel(intrinsics=CameraInfo(width=640, height=480, fov_y=np.deg2rad(42.0)),
+                     X_WC=RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0, 0.78]))
+WORKSPACE = WorkspaceBounds(center=(0.45, 0.0), half_width=0.225, floor_height=0.01)
+
+
+def _Observation(rectangles: list[tuple[int, int, int, int]]) -> Observation:
+    depth = np.full((480, 640), 0.77, dtype=np.float32)
+    detections = []
+    for u0, v0, u1, v1 in rectangles:
+        mask = np.zeros((480, 640), bool)
+        mask[v0:v1, u0:u1] = True
+        depth[mask] = 0.765
+        detections.append(Detection(mask=mask, piece_class="Cu", score=1.0,
+                                    box=BoundingBox(mask)))
+    return Observation(detections=detections, depth_image=depth, camera=CAMERA,
+                       workspace=WORKSPACE, action_index=0, last_grasp_failed=False)
+
+
+def test_oracle_grasps_an_isolated_piece_across_its_long_axis():
+    policy = OraclePolicy(OracleConfig(), MotionConfig())
+    # A 40 mm x 8 mm piece lying along the image's u axis (world x).
+    action = policy(_Observation([(300, 236, 333, 243)]), np.random.default_rng(0))
+    assert isinstance(action, GraspAction)
+    assert action.target_bin == "Cu"
+    # The pads close across the piece: along world y.
+    assert abs(np.sin(action.theta)) == pytest.approx(1.0, abs=0.05)
+    assert action.x == pytest.approx(CAMERA.PixelsToWorld([316], [240], np.array([0.765]))[0, 0], abs=0.005)
+
+
+def test_oracle_pushes_when_pieces_touch():
+    policy = OraclePolicy(OracleConfig(), MotionConfig())
+    # Three pieces side by side, touching: no pad has room.
+    action = policy(_Observation([(300, 230, 333, 237), (300, 238, 333, 245),
+                                  (300, 246, 333, 253)]), np.random.default_rng(0))
+    assert isinstance(action, PushAction)
+
+
+def test_oracle_sees_nothing_in_an_empty_tray():
+    policy = OraclePolicy(OracleConfig(), MotionConfig())
+    assert policy(_Observation([]), np.random.default_rng(0)) is None
