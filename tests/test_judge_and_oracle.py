@@ -95,7 +95,8 @@ def test_oracle_grasps_an_isolated_piece_across_its_long_axis():
     assert action.target_bin == "Cu"
     # The pads close across the piece: along world y.
     assert abs(np.sin(action.theta)) == pytest.approx(1.0, abs=0.05)
-    assert action.x == pytest.approx(CAMERA.PixelsToWorld([316], [240], np.array([0.765]))[0, 0], abs=0.005)
+    expected = CAMERA.PixelsToWorld([316], [240], np.array([0.765]))[0, 0]
+    assert action.x == pytest.approx(expected, abs=0.005)
 
 
 def test_oracle_pushes_when_pieces_touch():

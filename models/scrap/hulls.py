@@ -11,8 +11,6 @@ MAX_HULL_VERTICES = 100
 # corners otherwise make sliver triangles, and Drake's compliant hydroelastic volume mesh of the
 # hull (a tetrahedron from each face to the centroid) then has degenerate elements.
 HULL_SNAP_PITCH = 2.5e-4
-# Faces whose tetrahedron to the centroid is thinner than this are merged away, m.
-MINIMUM_FACE_HEIGHT = 2.0e-4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,7 +32,7 @@ def ComputeConvexHullMesh(points: np.ndarray) -> HullMesh:
     """
     points = np.unique(np.round(np.asarray(points, dtype=float) / HULL_SNAP_PITCH), axis=0)
     points = points * HULL_SNAP_PITCH
-    hull = ConvexHull(points, qhull_options=f"Qt C{MINIMUM_FACE_HEIGHT}")
+    hull = ConvexHull(points)
     corner_indices = np.sort(hull.vertices)
     if corner_indices.size > MAX_HULL_VERTICES:
         raise ValueError(
@@ -46,6 +44,8 @@ def ComputeConvexHullMesh(points: np.ndarray) -> HullMesh:
     vertices = points[corner_indices]
     corners = vertices[faces]
     face_normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    inward = np.einsum("ij,ij->i", face_normals, hull.equations[:, :3]) < 0.0
+    # Wind every triangle so that the hull's centroid lies behind it.
+    centroid = vertices.mean(axis=0)
+    inward = np.einsum("ij,ij->i", face_normals, corners[:, 0] - centroid) < 0.0
     faces[inward] = faces[inward][:, ::-1]
     return HullMesh(vertices=vertices, faces=faces)
