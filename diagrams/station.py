@@ -11,9 +11,11 @@ import dataclasses
 import numpy as np
 from pydrake.geometry import (
     ClippingRange,
+    CollisionFilterDeclaration,
     ColorRenderCamera,
     DepthRange,
     DepthRenderCamera,
+    GeometrySet,
     MakeRenderEngineVtk,
     Meshcat,
     MeshcatVisualizer,
@@ -21,6 +23,7 @@ from pydrake.geometry import (
     RenderCameraCore,
     RenderEngineVtkParams,
     Role,
+    SceneGraph,
 )
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
@@ -34,6 +37,7 @@ from diagrams.gravity_compensation import Ur5GravityCompensation
 from diagrams.gripper import GripperController
 from models import AddScrapsortPackage, PackageUrl
 from models.scrap.generator import ScrapPiece
+from models.scrap.writers import RIGID_HULL_PREFIX
 from models.workspace import BrushHolderSdf, OpenBoxParts, StaticModelSdf, TableSdf
 from scrapsort.scenario import Scenario
 
@@ -167,6 +171,27 @@ def _AddBrushAndPieces(plant: MultibodyPlant, parser: Parser, scenario: Scenario
         plant.SetDefaultFloatingBaseBodyPose(body, X_WPiece)
 
 
+def _FilterRigidPieceHullPairs(plant: MultibodyPlant, scene_graph: SceneGraph,
+                               pieces: list[ScrapPiece]) -> None:
+    """Rigid hydroelastic piece hulls (fins) do not collide with each other.
+
+    Two rigid hulls would fall back to point contact, which between convex meshes is
+    unreliable in Drake 1.51; fins against everything else stay hydroelastic.
+    """
+    inspector = scene_graph.model_inspector()
+    rigid = []
+    for piece in pieces:
+        body = plant.GetBodyByName("body", plant.GetModelInstanceByName(piece.model_name))
+        for geometry in plant.GetCollisionGeometriesForBody(body):
+            name = inspector.GetName(geometry).split("::")[-1]
+            if name.startswith(RIGID_HULL_PREFIX):
+                rigid.append(geometry)
+    if rigid:
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeWithin(GeometrySet(rigid))
+        )
+
+
 def SampleDropPoses(scenario: Scenario, pieces: list[ScrapPiece],
                     layout: StationLayout) -> list[RigidTransform]:
     """Drop poses for the pieces: random, non-overlapping bounding spheres above the tray.
@@ -234,6 +259,7 @@ def MakeSortingStation(
     _AddRobot(plant, parser, scenario, layout)
     _AddBrushAndPieces(plant, parser, scenario, layout, pieces)
     plant.Finalize()
+    _FilterRigidPieceHullPairs(plant, scene_graph, pieces)
 
     ur5 = plant.GetModelInstanceByName("ur5")
     gripper = plant.GetModelInstanceByName("robotiq_2f85")

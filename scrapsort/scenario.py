@@ -124,10 +124,11 @@ class PileConfig:
 @dataclasses.dataclass
 class MotionConfig:
     # Heights above the tray floor, m: travel height of the tcp, pre-grasp height, and how far
-    # above the floor the fingertips stop when grasping.
+    # above the floor the fingertips stop when grasping. The fingertips skim the floor: pads
+    # that close above a flat piece's mid-plane squeeze it down and out of the grasp.
     travel_height: float = 0.22
     pregrasp_height: float = 0.12
-    fingertip_clearance: float = 0.0015
+    fingertip_clearance: float = 0.0
     # Durations of the motion segments, s (near real UR5 speeds).
     move_duration: float = 1.2
     approach_duration: float = 0.6

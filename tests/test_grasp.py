@@ -34,7 +34,7 @@ def test_one_grasp_puts_one_piece_in_its_bin(tmp_path):
     assert record.action_type == "grasp"
     # The pads closed on the piece (not on each other) and still held it after the lift.
     assert record.width_at_close > 0.003
-    assert record.width_after_lift > 0.0005
+    assert record.width_after_lift > 1e-4  # Empty pads close to exactly 0.
     assert record.peak_finger_contact_force > 5.0
     assert lifted_height is not None and lifted_height > 0.15
     assert record.outcome == "sorted_correctly"

@@ -52,10 +52,13 @@ class ScrapConfig:
     # then touch the tray, each other and the pads over contact patches. (Drake 1.51's point
     # contact between convex meshes and boxes lets a resting piece sink through the floor.)
     hydroelastic_modulus: float = 2.0e8
-    # Materials whose hulls are rigid hydroelastic instead of compliant. Empty by default: two
-    # rigid hulls meet by point contact, which between convex meshes is unreliable in Drake 1.51
-    # (fins of neighbouring CuAl pieces in a pile made a piece blow up).
-    rigid_hydroelastic_materials: list[str] = dataclasses.field(default_factory=list)
+    # Materials whose hulls are rigid hydroelastic instead of compliant: the 1 mm aluminium
+    # fins, whose compliant pressure field is too thin to stop a closing pad from slipping into
+    # them (the piece then sticks to the pad). Two rigid hulls would meet by point contact,
+    # unreliable between convex meshes in Drake 1.51, so the station filters rigid-rigid pairs.
+    rigid_hydroelastic_materials: list[str] = dataclasses.field(
+        default_factory=lambda: ["aluminium"]
+    )
     # Prefix of the model names; pieces are named "<prefix>_000", "<prefix>_001", ...
     model_name_prefix: str = "scrap"
     # Side length in pixels of the square texture generated per material of a piece.

@@ -130,6 +130,10 @@ class SdfContents:
     rigid_hulls: tuple[bool, ...] = ()
 
 
+# Collision names of rigid hydroelastic hulls start with this (the station filters their pairs).
+RIGID_HULL_PREFIX = "rigid_"
+
+
 def _HydroelasticLines(modulus: float, rigid: bool) -> list[str]:
     """The hydroelastic declaration of one hull (none if the modulus is not positive)."""
     if modulus <= 0.0:
@@ -193,7 +197,7 @@ def WriteSdf(path: pathlib.Path, contents: SdfContents) -> None:
     for index, file_name in enumerate(contents.collisions):
         rigid = index < len(contents.rigid_hulls) and contents.rigid_hulls[index]
         lines += [
-            f'      <collision name="collision_{index}">',
+            f'      <collision name="{RIGID_HULL_PREFIX if rigid else ""}collision_{index}">',
             "        <geometry>",
             "          <mesh>",
             f"            <uri>{escape(file_name)}</uri>",

@@ -32,6 +32,14 @@ GRASP_ANGLE_OFFSETS = np.deg2rad([0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75
 
 
 @dataclasses.dataclass(frozen=True)
+class GraspCriteria:
+    """How demanding a grasp check is: the widest section, and whether bends are refused."""
+
+    maximum_section_half_width: float
+    check_bend: bool
+
+
+@dataclasses.dataclass(frozen=True)
 class GraspCandidate:
     piece_index: int
     point: np.ndarray
@@ -86,22 +94,25 @@ class OraclePolicy:
 
     def _BestGrasp(self, pieces: list[SeenPiece],
                    observation: Observation) -> GraspCandidate | None:
+        """The first grasp found, strict criteria before relaxed ones, clearest piece first."""
         clearances = NearestOtherDistances(pieces)
         all_xy = np.vstack([piece.xy for piece in pieces])
-        candidates = []
-        for index in np.argsort(-clearances):
-            if clearances[index] < self._oracle.isolation_clearance:
-                break
-            candidate = self._GraspOnPiece(int(index), pieces[index], all_xy, observation,
-                                           float(clearances[index]))
-            if candidate is not None:
-                candidates.append(candidate)
-                break
-        return candidates[0] if candidates else None
+        isolated = [int(i) for i in np.argsort(-clearances)
+                    if clearances[i] >= self._oracle.isolation_clearance]
+        opening = self._motion.pregrasp_opening
+        for criteria in (GraspCriteria(MAXIMUM_SECTION_HALF_WIDTH, check_bend=True),
+                         GraspCriteria(opening / 2 - 0.008, check_bend=False)):
+            for index in isolated:
+                candidate = self._GraspOnPiece(index, pieces[index], all_xy, observation,
+                                               float(clearances[index]), criteria)
+                if candidate is not None:
+                    return candidate
+        return None
 
     def _GraspOnPiece(self, index: int, piece: SeenPiece, all_xy: np.ndarray,
-                      observation: Observation, clearance: float) -> GraspCandidate | None:
-        """A grasp whose pads land on free floor and close on one straight section.
+                      observation: Observation, clearance: float,
+                      criteria: GraspCriteria) -> GraspCandidate | None:
+        """A grasp whose pads land on free floor and close on one section meeting criteria.
 
         Grasp points are tried from the piece's centroid outwards; at each, the pads close
         across the local major axis, or up to 90 degrees off it.
@@ -118,7 +129,7 @@ class OraclePolicy:
             major = LocalMajorAxisAngle(piece.xy, point, radius=0.015)
             for offset in GRASP_ANGLE_OFFSETS:
                 theta = major + np.pi / 2 + offset  # The pads close across the major axis.
-                if self._PadsFit(point, theta, all_xy, observation, opening):
+                if self._PadsFit(point, theta, all_xy, observation, opening, criteria):
                     return GraspCandidate(piece_index=index, point=point,
                                           theta=float(np.arctan2(np.sin(theta), np.cos(theta))),
                                           clearance=clearance)
@@ -126,25 +137,25 @@ class OraclePolicy:
 
     @staticmethod
     def _PadsFit(point: np.ndarray, theta: float, all_xy: np.ndarray,
-                 observation: Observation, opening: float) -> bool:
+                 observation: Observation, opening: float, criteria: GraspCriteria) -> bool:
         """Whether pads closing across theta at point meet one straight, narrow section.
 
         What lies in the pads' swept path must be one contiguous section around the grasp
         point (no second arm of a bent piece, no fin, no neighbour for a pad to close on),
-        narrower than MAXIMUM_SECTION_HALF_WIDTH on each side, and straight along the pads
-        (the inside of a bend would wedge a pad).
+        narrower than the criteria's half width on each side, and (if the criteria check
+        bends) straight along the pads: the inside of a bend would wedge a pad.
         """
         closing = np.array([np.cos(theta), np.sin(theta)])
         along = np.array([-closing[1], closing[0]])
         swept = PointsInRectangle(all_xy, point, theta, opening / 2 + PAD_THICKNESS,
                                   PAD_HALF_LENGTH + 0.003)
         offsets = (all_xy[swept] - point) @ closing
-        if not _IsOneSection(offsets, maximum_half_width=MAXIMUM_SECTION_HALF_WIDTH):
+        if not _IsOneSection(offsets, maximum_half_width=criteria.maximum_section_half_width):
             return False
         positions = (all_xy[swept] - point) @ along
         slices = (positions < -PAD_HALF_LENGTH / 2, np.abs(positions) <= PAD_HALF_LENGTH / 4,
                   positions > PAD_HALF_LENGTH / 2)
-        if all(mask.any() for mask in slices):
+        if criteria.check_bend and all(mask.any() for mask in slices):
             for side in (-1.0, 1.0):
                 # Where each pad first touches, from its ends to its middle: if the ends touch
                 # well before the middle, the pad closes into a concave bend and wedges there.
