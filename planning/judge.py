@@ -134,6 +134,8 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
             outcome, cause = Outcome.SORTED_CORRECTLY, None
         else:
             outcome, cause = Outcome.WRONG_BIN, "wrong_bin"
+    elif any(after == HELD for after in locations_after):
+        outcome, cause = Outcome.STUCK_TO_GRIPPER, "stuck_to_gripper"
     elif held_after_lift:
         outcome, cause = Outcome.DROPPED_IN_TRANSIT, "dropped_in_transit"
     elif approach_contact_force > collision_force:

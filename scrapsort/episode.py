@@ -21,7 +21,7 @@ from diagrams.sorting import (
     WorkspaceRegionsFromScenario,
 )
 from planning.actions import ActionRecord, Outcome
-from planning.judge import TRAY, PiecePositions
+from planning.judge import HELD, OUT, TRAY, PiecePositions
 from planning.planner import Mode
 from scrapsort.errors import UserInputError
 from scrapsort.scenario import Scenario
@@ -44,6 +44,7 @@ class EpisodeSummary:
     pieces_in_wrong_bin: int
     pieces_left: int
     pieces_out_of_workspace: int
+    pieces_stuck_to_gripper: int
     outcomes: dict[str, int]
     end_reason: str
     sim_time_s: float
@@ -163,7 +164,8 @@ def _Summarize(scenario: Scenario, records: tuple[ActionRecord, ...], tracked_pi
         pieces_sorted_correctly=correct,
         pieces_in_wrong_bin=in_bins - correct,
         pieces_left=sum(1 for location in locations if location == TRAY),
-        pieces_out_of_workspace=sum(1 for location in locations if location == "out"),
+        pieces_out_of_workspace=sum(1 for location in locations if location == OUT),
+        pieces_stuck_to_gripper=sum(1 for location in locations if location == HELD),
         outcomes=outcomes,
         end_reason=end_reason,
         sim_time_s=round(sim_time, 3),

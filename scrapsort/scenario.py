@@ -187,6 +187,8 @@ class Scenario:
             time_step=0.004,
             discrete_contact_approximation="sap",
             contact_model="hydroelastic_with_fallback",
+            # Triangles: with polygons a piece resting in a bin once came back non-finite.
+            contact_surface_representation="triangle",
         )
     )
     tray: TrayConfig = dataclasses.field(default_factory=TrayConfig)

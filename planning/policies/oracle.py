@@ -101,6 +101,7 @@ class OraclePolicy:
                     if clearances[i] >= self._oracle.isolation_clearance]
         opening = self._motion.pregrasp_opening
         for criteria in (GraspCriteria(MAXIMUM_SECTION_HALF_WIDTH, check_bend=True),
+                         GraspCriteria(opening / 2 - 0.008, check_bend=True),
                          GraspCriteria(opening / 2 - 0.008, check_bend=False)):
             for index in isolated:
                 candidate = self._GraspOnPiece(index, pieces[index], all_xy, observation,
