@@ -1,11 +1,10 @@
 """Gravity compensation of the UR5, as its controller does, fed forward into the joint servo."""
 
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from models import AddScrapsortPackage, PackageUrl
+from models.robot import AddGripper, AddUr5
 
 
 class Ur5GravityCompensation(LeafSystem):
@@ -23,14 +22,8 @@ class Ur5GravityCompensation(LeafSystem):
     def __init__(self, X_WBase: RigidTransform):
         super().__init__()
         self._plant = MultibodyPlant(time_step=0.0)
-        parser = Parser(self._plant)
-        AddScrapsortPackage(parser)
-        (ur5,) = parser.AddModels(url=PackageUrl("ur5/ur5.urdf"))
-        (gripper,) = parser.AddModels(url=PackageUrl("robotiq_2f85/robotiq_2f85.sdf"))
-        self._plant.WeldFrames(self._plant.world_frame(),
-                               self._plant.GetFrameByName("base_link", ur5), X_WBase)
-        self._plant.WeldFrames(self._plant.GetFrameByName("tool0", ur5),
-                               self._plant.GetFrameByName("robotiq_base", gripper))
+        ur5 = AddUr5(self._plant, X_WBase)
+        AddGripper(self._plant, ur5)
         self._plant.Finalize()
         self._ur5 = ur5
         self._plant_context = self._plant.CreateDefaultContext()

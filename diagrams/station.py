@@ -36,13 +36,12 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from diagrams.gravity_compensation import Ur5GravityCompensation
 from diagrams.gripper import GripperController
 from models import AddScrapsortPackage, PackageUrl
+from models.robot import AddGripper, AddUr5
 from models.scrap.generator import ScrapPiece
 from models.scrap.writers import RIGID_HULL_PREFIX
 from models.workspace import BrushHolderSdf, OpenBoxParts, StaticModelSdf, TableSdf
 from scrapsort.scenario import Scenario
 
-UR5_URL = PackageUrl("ur5/ur5.urdf")
-GRIPPER_URL = PackageUrl("robotiq_2f85/robotiq_2f85.sdf")
 BRUSH_URL = PackageUrl("brush/brush.sdf")
 RENDERER_NAME = "vtk"
 UR5_JOINT_NAMES = (
@@ -133,12 +132,8 @@ def _AddWorkspace(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
 
 def _AddRobot(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
               layout: StationLayout) -> None:
-    (ur5,) = parser.AddModels(url=UR5_URL)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link", ur5),
-                     layout.X_WBase)
-    (gripper,) = parser.AddModels(url=GRIPPER_URL)
-    plant.WeldFrames(plant.GetFrameByName("tool0", ur5),
-                     plant.GetFrameByName("robotiq_base", gripper), RigidTransform())
+    ur5 = AddUr5(plant, layout.X_WBase, parser)
+    gripper = AddGripper(plant, ur5, parser)
     arm = scenario.arm
     for joint_index, joint_name in enumerate(UR5_JOINT_NAMES):
         plant.GetJointActuatorByName(joint_name, ur5).set_controller_gains(

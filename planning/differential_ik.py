@@ -14,10 +14,9 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame
 
-from models import AddScrapsortPackage, PackageUrl
+from models import AddScrapsortPackage
+from models.robot import GRIPPER_URL, TCP_FRAME_NAME, AddUr5
 from scrapsort.scenario import Scenario
-
-TCP_FRAME_NAME = "tcp"
 
 
 def GripperTcpOffset() -> RigidTransform:
@@ -25,21 +24,18 @@ def GripperTcpOffset() -> RigidTransform:
     plant = MultibodyPlant(time_step=0.0)
     parser = Parser(plant)
     AddScrapsortPackage(parser)
-    parser.AddModels(url=PackageUrl("robotiq_2f85/robotiq_2f85.sdf"))
+    parser.AddModels(url=GRIPPER_URL)
     return plant.GetFrameByName(TCP_FRAME_NAME).GetFixedPoseInBodyFrame()
 
 
 def MakeControlPlant(scenario: Scenario) -> MultibodyPlant:
     """The UR5 alone, welded like the station's, with the tcp frame on tool0."""
     plant = MultibodyPlant(time_step=0.0)
-    parser = Parser(plant)
-    AddScrapsortPackage(parser)
-    (ur5,) = parser.AddModels(url=PackageUrl("ur5/ur5.urdf"))
     X_WBase = RigidTransform(
         RotationMatrix.MakeZRotation(scenario.arm.base_yaw),
         np.array(scenario.arm.base_position, float),
     )
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link", ur5), X_WBase)
+    ur5 = AddUr5(plant, X_WBase)
     plant.AddFrame(FixedOffsetFrame(TCP_FRAME_NAME, plant.GetFrameByName("tool0", ur5),
                                     GripperTcpOffset()))
     plant.Finalize()
