@@ -28,6 +28,9 @@ from scrapsort.scenario import Scenario
 
 # Simulated seconds advanced between progress checks.
 PROGRESS_INTERVAL = 1.0
+# Where the replay's viewer camera starts (world frame, m): over the tray, from the front.
+REPLAY_CAMERA_POSITION = [1.25, 0.75, 0.75]
+REPLAY_CAMERA_TARGET = [0.3, 0.0, 0.05]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,6 +134,8 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
+        meshcat.SetCameraPose(camera_in_world=REPLAY_CAMERA_POSITION,
+                              target_in_world=REPLAY_CAMERA_TARGET)
         _WriteAtomically(out_dir / "replay.html", meshcat.StaticHtml())
     _WriteAtomically(out_dir / "summary.json",
                      json.dumps(dataclasses.asdict(summary), indent=2) + "\n")
