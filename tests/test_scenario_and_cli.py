@@ -92,3 +92,11 @@ def test_console_script_malformed_yaml_exit_code(tmp_path):
     assert "malformed YAML" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
+
+
+def test_console_script_is_installed_and_documents_its_flags():
+    result = subprocess.run(["scrapsort", "episode", "--help"], capture_output=True, text=True,
+                            check=False)
+    assert result.returncode == 0
+    for flag in ("--scenario", "--seed", "--pieces", "--policy", "--out"):
+        assert flag in result.stdout
