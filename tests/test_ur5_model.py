@@ -16,7 +16,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
-from models import ur5_dh
+from models import ur5_dh, ur5_urdf
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_XML_PATH = REPO_ROOT / "models" / "package.xml"
@@ -242,7 +242,7 @@ def test_centres_of_mass_sit_where_the_dh_table_puts_them(ur5: LoadedUr5) -> Non
 
 def test_committed_urdf_matches_generator() -> None:
     committed_text = COMMITTED_URDF_PATH.read_text(encoding="utf-8")
-    assert committed_text == ur5_dh.WriteUr5Urdf(), (
+    assert committed_text == ur5_urdf.WriteUr5Urdf(), (
         "models/ur5/ur5.urdf is stale: regenerate it with `python -m models.ur5_dh`."
     )
 
