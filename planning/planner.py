@@ -16,7 +16,7 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from planning.actions import Action, ActionRecord, GraspAction, Outcome, PushAction
+from planning.actions import Action, ActionRecord, GraspAction, Outcome
 from planning.judge import (
     TRAY,
     FingerContactForce,
@@ -269,5 +269,4 @@ def _ActionParameters(action: Action) -> dict:
                   "theta": round(action.theta, 5)}
     if isinstance(action, GraspAction):
         parameters["target_bin"] = action.target_bin
-    assert isinstance(action, GraspAction | PushAction)
     return parameters

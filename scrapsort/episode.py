@@ -113,7 +113,7 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
             for record in state.records[written:]:
                 journal.write(json.dumps(dataclasses.asdict(record)) + "\n")
                 journal.flush()
-                _Progress(_DescribeRecord(record, len(setup.pieces)), show_progress)
+                _Progress(_DescribeRecord(record), show_progress)
             written = len(state.records)
             if state.mode == Mode.DONE:
                 end_reason = state.done_reason
@@ -142,7 +142,7 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
     return summary
 
 
-def _DescribeRecord(record: ActionRecord, pieces_total: int) -> str:
+def _DescribeRecord(record: ActionRecord) -> str:
     cause = f" ({record.failure_cause})" if record.failure_cause else ""
     return (f"[t={record.end_time:7.2f} s] action {record.index + 1}: {record.action_type} "
             f"-> {record.outcome}{cause}")

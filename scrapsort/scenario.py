@@ -143,7 +143,7 @@ class MotionConfig:
     push_brush_clearance: float = 0.003
     push_duration: float = 1.2
     push_run_up: float = 0.03
-    # Gripper opening that grasps the brush handle's 20 mm, m (commanded to close fully).
+    # Height of the tcp above the brush's underside when it holds the handle, m.
     brush_grasp_height: float = 0.125
 
 

@@ -37,8 +37,8 @@ class SeenPiece:
         return float(self.p_WPoints[:, 2].max())
 
 
-def SeePieces(detections: list[Detection], depth_image: np.ndarray, camera: CameraModel,
-              rng: np.random.Generator | None = None) -> list[SeenPiece]:
+def SeePieces(detections: list[Detection], depth_image: np.ndarray,
+              camera: CameraModel) -> list[SeenPiece]:
     """World points of each detection (pixels with no valid depth are dropped)."""
     depth = np.asarray(depth_image, dtype=float).reshape(depth_image.shape[:2])
     pieces = []
