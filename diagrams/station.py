@@ -92,15 +92,48 @@ def CameraIntrinsics(scenario: Scenario) -> CameraInfo:
     )
 
 
-def _AddWorkspace(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
-                  layout: StationLayout) -> None:
+def AddOverheadCamera(
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    scenario: Scenario,
+    X_WCamera: RigidTransform,
+    renderer_params: RenderEngineVtkParams | None = None,
+) -> RgbdSensor:
+    """Adds a VTK renderer and the D435-like RGB-D camera at ``X_WCamera`` (optical frame).
+
+    Args:
+        renderer_params: Lights, background and exposure of the renderer; Drake's default
+            (one headlight) if not given.
+    """
+    scene_graph.AddRenderer(
+        RENDERER_NAME, MakeRenderEngineVtk(renderer_params or RenderEngineVtkParams())
+    )
+    intrinsics = CameraIntrinsics(scenario)
+    clipping = ClippingRange(*scenario.camera.clipping_range)
+    core = RenderCameraCore(RENDERER_NAME, intrinsics, clipping, RigidTransform())
+    camera = builder.AddNamedSystem(
+        "camera",
+        RgbdSensor(
+            parent_id=scene_graph.world_frame_id(),
+            X_PB=X_WCamera,
+            color_camera=ColorRenderCamera(core, show_window=False),
+            depth_camera=DepthRenderCamera(core, DepthRange(*scenario.camera.depth_range)),
+        ),
+    )
+    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+    return camera
+
+
+def AddWorkspace(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
+                 layout: StationLayout) -> None:
+    """Adds the table, the tray, the bins and the brush holder, welded to the world."""
     tray = scenario.tray
     (table_instance,) = parser.AddModelsFromString(TableSdf(), "sdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table", table_instance))
     tray_sdf = StaticModelSdf(
         "tray",
         OpenBoxParts(tray.inner_width, tray.wall_height, tray.floor_thickness),
-        rgba=[0.86, 0.86, 0.84, 1.0],
+        rgba=tray.color,
         friction=tray.friction,
     )
     (tray_instance,) = parser.AddModelsFromString(tray_sdf, "sdf")
@@ -166,7 +199,7 @@ def _AddBrushAndPieces(plant: MultibodyPlant, parser: Parser, scenario: Scenario
         plant.SetDefaultFloatingBaseBodyPose(body, X_WPiece)
 
 
-def _FilterRigidPieceHullPairs(plant: MultibodyPlant, scene_graph: SceneGraph,
+def FilterRigidPieceHullPairs(plant: MultibodyPlant, scene_graph: SceneGraph,
                                pieces: list[ScrapPiece]) -> None:
     """Rigid hydroelastic piece hulls (fins) do not collide with each other.
 
@@ -250,11 +283,11 @@ def MakeSortingStation(
     parser = Parser(plant)
     AddScrapsortPackage(parser)
     layout = StationLayoutFromScenario(scenario)
-    _AddWorkspace(plant, parser, scenario, layout)
+    AddWorkspace(plant, parser, scenario, layout)
     _AddRobot(plant, parser, scenario, layout)
     _AddBrushAndPieces(plant, parser, scenario, layout, pieces)
     plant.Finalize()
-    _FilterRigidPieceHullPairs(plant, scene_graph, pieces)
+    FilterRigidPieceHullPairs(plant, scene_graph, pieces)
 
     ur5 = plant.GetModelInstanceByName("ur5")
     gripper = plant.GetModelInstanceByName("robotiq_2f85")
@@ -299,20 +332,7 @@ def MakeSortingStation(
     builder.ExportOutput(plant.get_state_output_port(gripper), "gripper.state")
 
     # Overhead RGB-D camera (D435-like), rendered headless with VTK.
-    scene_graph.AddRenderer(RENDERER_NAME, MakeRenderEngineVtk(RenderEngineVtkParams()))
-    intrinsics = CameraIntrinsics(scenario)
-    clipping = ClippingRange(*scenario.camera.clipping_range)
-    core = RenderCameraCore(RENDERER_NAME, intrinsics, clipping, RigidTransform())
-    camera = builder.AddNamedSystem(
-        "camera",
-        RgbdSensor(
-            parent_id=scene_graph.world_frame_id(),
-            X_PB=layout.X_WCamera,
-            color_camera=ColorRenderCamera(core, show_window=False),
-            depth_camera=DepthRenderCamera(core, DepthRange(*scenario.camera.depth_range)),
-        ),
-    )
-    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+    camera = AddOverheadCamera(builder, scene_graph, scenario, layout.X_WCamera)
     builder.ExportOutput(camera.color_image_output_port(), "camera.rgb_image")
     builder.ExportOutput(camera.depth_image_32F_output_port(), "camera.depth_image")
     builder.ExportOutput(camera.label_image_output_port(), "camera.label_image")

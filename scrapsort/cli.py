@@ -2,6 +2,9 @@
 
   scrapsort episode [--scenario NAME_OR_FILE] [--seed N] [--pieces N] [--policy NAME]
                     [--out DIR] [--set YAML]
+  scrapsort dataset --scenario NAME --images N --seed S --out DIR
+  scrapsort evaluate --model {color,svm-hsv,svm-rgb,ground-truth} --dataset DIR
+                     [--train DIR] [--out DIR]
 
 Every bad input (malformed or unknown scenario fields, missing files, impossible requests) is
 answered with one line on stderr and exit code 2.
@@ -40,6 +43,47 @@ def _EpisodeCommand(arguments: argparse.Namespace) -> int:
     return 0
 
 
+def _DatasetCommand(arguments: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from perception.datasets.generate import GenerateDataset
+
+    scenario = LoadScenario(name_or_file=arguments.scenario, overrides=arguments.set)
+    images = arguments.images if arguments.images is not None else scenario.dataset.images
+    if images < 1:
+        raise UserInputError(f"--images must be at least 1, got {images}")
+    bar = tqdm(total=images, desc="images", unit="img", file=sys.stderr)
+
+    def Progress(done: int, total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    try:
+        summary = GenerateDataset(scenario, scenario_name=arguments.scenario, images=images,
+                                  seed=arguments.seed, out=pathlib.Path(arguments.out),
+                                  progress=Progress)
+    finally:
+        bar.close()
+    print(json.dumps({"out": str(summary.out), "images": summary.images,
+                      "generated_now": summary.images_generated_now,
+                      "instances": summary.instances, "complete": summary.complete}, indent=2))
+    return 0
+
+
+def _EvaluateCommand(arguments: argparse.Namespace) -> int:
+    from perception.evaluation.run import RunEvaluation
+
+    report = RunEvaluation(
+        model=arguments.model,
+        dataset=pathlib.Path(arguments.dataset),
+        train_dataset=pathlib.Path(arguments.train) if arguments.train else None,
+        out=pathlib.Path(arguments.out) if arguments.out else None,
+        load_model=pathlib.Path(arguments.load_model) if arguments.load_model else None,
+    )
+    print(report.markdown)
+    return 0
+
+
 def _MergeOverrides(overrides: dict, text: str) -> dict:
     try:
         extra = yaml.safe_load(text)
@@ -75,6 +119,29 @@ def MakeParser() -> argparse.ArgumentParser:
     episode.add_argument("--no-replay", action="store_true",
                          help="do not record replay.html (faster)")
     episode.set_defaults(handler=_EpisodeCommand)
+
+    dataset = commands.add_parser(
+        "dataset", help="render a labeled image dataset (COCO) of settled scrap; resumable")
+    dataset.add_argument("--scenario", required=True,
+                         help="dataset preset or scenario: cu-cual, cu-cual-new-batch, "
+                              "al-cu-brass-lighting, stator, or a YAML file")
+    dataset.add_argument("--images", type=int,
+                         help="number of images (default: the preset's)")
+    dataset.add_argument("--seed", type=int, default=0, help="dataset seed (default: 0)")
+    dataset.add_argument("--out", required=True, help="dataset folder (resumed if it exists)")
+    dataset.add_argument("--set", help="extra YAML overrides of scenario fields")
+    dataset.set_defaults(handler=_DatasetCommand)
+
+    evaluate = commands.add_parser(
+        "evaluate", help="fit a classifier on a dataset's train split, score its test split")
+    evaluate.add_argument("--model", required=True,
+                          help="color, svm-hsv, svm-rgb or ground-truth")
+    evaluate.add_argument("--dataset", required=True, help="dataset whose test split is scored")
+    evaluate.add_argument("--train", help="dataset whose train split fits the model "
+                                          "(default: --dataset)")
+    evaluate.add_argument("--load-model", help="a saved model file instead of fitting one")
+    evaluate.add_argument("--out", help="report folder (JSON, Markdown and the fitted model)")
+    evaluate.set_defaults(handler=_EvaluateCommand)
     return parser
 
 

@@ -14,6 +14,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from models.scrap.config import ScrapConfig
+from perception.datasets.config import DatasetConfig, ValidateDatasetConfig
 from scrapsort.errors import UserInputError
 
 SCENARIOS_DIRECTORY = pathlib.Path(__file__).resolve().parent / "scenarios"
@@ -33,6 +34,9 @@ class TrayConfig:
     floor_thickness: float = 0.01
     # Friction coefficient of the tray surfaces.
     friction: float = 0.5
+    # RGBA colour of the tray: a dark rubber mat, like the dark belts of industrial colour
+    # sorters, against which both copper and bright aluminium stand out.
+    color: list[float] = dataclasses.field(default_factory=lambda: [0.13, 0.13, 0.14, 1.0])
 
 
 @dataclasses.dataclass
@@ -207,6 +211,8 @@ class Scenario:
     motion: MotionConfig = dataclasses.field(default_factory=MotionConfig)
     oracle: OracleConfig = dataclasses.field(default_factory=OracleConfig)
     episode: EpisodeConfig = dataclasses.field(default_factory=EpisodeConfig)
+    # Synthetic image datasets (``scrapsort dataset``): counts, spreads, randomization.
+    dataset: DatasetConfig = dataclasses.field(default_factory=DatasetConfig)
 
 
 def _ReadYamlMapping(filename: pathlib.Path) -> dict:
@@ -314,12 +320,17 @@ def ValidateScenario(scenario: Scenario) -> None:
         raise UserInputError("arm.home_positions needs 6 joint angles")
     for name, values, length in (
         ("tray.center", scenario.tray.center, 2),
+        ("tray.color", scenario.tray.color, 4),
         ("camera.position", scenario.camera.position, 3),
         ("pile.center", scenario.pile.center, 2),
         ("brush_holder.center", scenario.brush_holder.center, 2),
     ):
         if len(values) != length:
             raise UserInputError(f"{name} needs {length} numbers, got {values}")
+    try:
+        ValidateDatasetConfig(scenario.dataset)
+    except ValueError as error:
+        raise UserInputError(str(error)) from None
 
 
 def MaximumPieceCount(scenario: Scenario) -> int:

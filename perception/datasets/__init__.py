@@ -1,0 +1,1 @@
+"""Synthetic image datasets of the workspace with exact instance labels (COCO format)."""

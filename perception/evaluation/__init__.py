@@ -1,0 +1,1 @@
+"""Scoring of instance classifiers against labeled datasets (Table I)."""
