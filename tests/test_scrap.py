@@ -34,7 +34,9 @@ from models.scrap.body import BuildPieceBody
 from models.scrap.pieces import SamplePieceDesign
 from models.scrap.tube import BuildTube, TubeDesign
 
-ALL_CLASSES_CONFIG = ScrapConfig(class_fractions={name: 1.0 for name in PieceClasses.ALL})
+# Stator steel slabs need 35 mm or more.
+ALL_CLASSES_CONFIG = ScrapConfig(class_fractions={name: 1.0 for name in PieceClasses.ALL},
+                                 longest_dimension_range=[0.036, 0.06])
 
 
 def _BoxMesh(size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -92,7 +94,8 @@ def _FileContents(pieces: list[ScrapPiece]) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def all_class_pieces(tmp_path_factory: pytest.TempPathFactory) -> list[ScrapPiece]:
-    return _Generate(tmp_path_factory.mktemp("scrap"), ALL_CLASSES_CONFIG, 12, 3)
+    return _Generate(tmp_path_factory.mktemp("scrap"), ALL_CLASSES_CONFIG,
+                     3 * len(PieceClasses.ALL), 3)
 
 
 def test_box_mass_properties() -> None:
@@ -225,7 +228,8 @@ def test_interrupted_generation_leaves_no_batch(
 def test_classes_sizes_and_files(all_class_pieces: list[ScrapPiece]) -> None:
     low, high = ALL_CLASSES_CONFIG.longest_dimension_range
     assert sorted(piece.piece_class for piece in all_class_pieces) == sorted(PieceClasses.ALL * 3)
-    assert [piece.model_name for piece in all_class_pieces] == [f"scrap_{i:03d}" for i in range(12)]
+    assert [piece.model_name for piece in all_class_pieces] == [
+        f"scrap_{i:03d}" for i in range(3 * len(PieceClasses.ALL))]
     for piece in all_class_pieces:
         assert low <= piece.longest_dimension <= high
         assert 0.0 < piece.half_height < piece.longest_dimension / 2
@@ -351,7 +355,7 @@ appearance:
     [
         ({}, -1, 0, "count"),
         ({}, 2, -3, "seed"),
-        ({"class_fractions": {"steel": 1.0}}, 2, 0, "unknown piece class"),
+        ({"class_fractions": {"plutonium": 1.0}}, 2, 0, "unknown piece class"),
         ({"class_fractions": {}}, 2, 0, "empty"),
         ({"class_fractions": {"Cu": -0.5, "CuAl": 1.0}}, 2, 0, "negative"),
         ({"class_fractions": {"Cu": 0.0}}, 2, 0, "all zero"),

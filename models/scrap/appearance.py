@@ -9,12 +9,15 @@ import dataclasses
 import numpy as np
 
 from models.scrap.config import ScrapAppearance
-from models.scrap.materials import Material
+from models.scrap.materials import PATTERN_LAMINATIONS, PATTERN_WINDINGS, Material
 
 # Colour of dirt specks and grime (RGB in 0..1).
 DIRT_COLOR = np.array([0.22, 0.18, 0.13])
 # Width of the soft edge of oxidation blotches, in standard deviations of the blotch noise.
 BLOTCH_EDGE_WIDTH = 0.7
+# Texels per wire turn of a coil, and per steel sheet of a lamination stack.
+WINDING_PERIOD_TEXELS = 3.0
+LAMINATION_PERIOD_TEXELS = 5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +62,23 @@ def _CoverageMask(noise: np.ndarray, coverage: float) -> np.ndarray:
     return _Smoothstep((noise - threshold) / BLOTCH_EDGE_WIDTH + 0.5)
 
 
+def SurfacePattern(pattern: str, size: int) -> np.ndarray:
+    """Brightness factor (size x size) of a material's surface pattern.
+
+    Texture rows run along a tube and columns around it. Windings are rounded wire turns
+    across the coil, a few texels each; laminations are thin dark sheet edges along the stack.
+    """
+    if pattern == "":
+        return np.ones((size, size))
+    if pattern == PATTERN_WINDINGS:
+        turns = np.abs(np.sin(np.pi * np.arange(size) / WINDING_PERIOD_TEXELS))
+        return np.repeat((0.55 + 0.6 * np.sqrt(turns))[:, None], size, axis=1)
+    if pattern == PATTERN_LAMINATIONS:
+        edges = (np.arange(size) % LAMINATION_PERIOD_TEXELS == 0).astype(float)
+        return np.repeat((1.05 - 0.45 * edges)[None, :], size, axis=0)
+    raise ValueError(f"unknown surface pattern {pattern!r}")
+
+
 def _Blend(color: np.ndarray, target: np.ndarray, weight: np.ndarray) -> np.ndarray:
     return color + (target - color) * weight[:, :, None]
 
@@ -77,6 +97,7 @@ def MakeMaterialTexture(
     """
     tint = look.tint
     color = np.ones((size, size, 1)) * (np.asarray(material.base_color) * tint)
+    color = color * SurfacePattern(material.pattern, size)[:, :, None]
     # Roughness: fine grain plus a softer mottling of the brightness.
     grain = 0.18 * SmoothNoise(rng, size, 0.7) + 0.10 * SmoothNoise(rng, size, size / 40.0)
     color = color * (1.0 + appearance.roughness * grain)[:, :, None]

@@ -141,6 +141,15 @@ def BuildPieceBody(design: PieceDesign, longest_dimension: float) -> PieceBody:
     )
 
 
+def RehullPieceBody(body: PieceBody, snap_pitch: float) -> PieceBody:
+    """The body with its convex hulls recomputed from points snapped to ``snap_pitch``."""
+    hulls = tuple(
+        ComputeConvexHullMesh(points, snap_pitch)
+        for part in body.parts for points in part.hull_point_sets
+    )
+    return dataclasses.replace(body, hulls=hulls)
+
+
 def CheckPhysicallyValid(mass: float, inertia_about_com: np.ndarray) -> None:
     """Raises RuntimeError unless Drake accepts the mass and the inertia about the COM."""
     moments = inertia_about_com

@@ -52,6 +52,11 @@ class ScrapConfig:
     # then touch the tray, each other and the pads over contact patches. (Drake 1.51's point
     # contact between convex meshes and boxes lets a resting piece sink through the floor.)
     hydroelastic_modulus: float = 2.0e8
+    # Hydroelastic margin [m] of the compliant hulls: contact enters the solver this far before
+    # the surfaces touch (with no force until they do), so a fast, light piece meeting the tray
+    # does not first sink a whole time step into it; without it such an impact could kick a
+    # piece into a spin that the discrete step's explicit gyroscopic terms then blow up.
+    hydroelastic_margin: float = 1.0e-3
     # Materials whose hulls are rigid hydroelastic instead of compliant: the 1 mm aluminium
     # fins, whose compliant pressure field is too thin to stop a closing pad from slipping into
     # them (the piece then sticks to the pad). Two rigid hulls would meet by point contact,
@@ -126,6 +131,10 @@ def ValidateScrapConfig(config: ScrapConfig) -> None:
     _RequireFinite("hunt_crossley_dissipation", config.hunt_crossley_dissipation)
     _RequireFinite("point_contact_stiffness", config.point_contact_stiffness)
     _RequireFinite("hydroelastic_modulus", config.hydroelastic_modulus)
+    _RequireFinite("hydroelastic_margin", config.hydroelastic_margin)
+    if config.hydroelastic_margin < 0.0:
+        raise ValueError(f"hydroelastic_margin must be non-negative, got "
+                         f"{config.hydroelastic_margin!r}")
     if not config.model_name_prefix or not config.model_name_prefix.isidentifier():
         raise ValueError(
             f"model_name_prefix must be a non-empty identifier, got {config.model_name_prefix!r}"

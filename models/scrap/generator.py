@@ -14,10 +14,14 @@ import shutil
 import tempfile
 
 import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
 
 from models.scrap.appearance import MakeMaterialTexture, SamplePieceLook
-from models.scrap.body import BuildPieceBody
+from models.scrap.body import BuildPieceBody, RehullPieceBody
 from models.scrap.config import ScrapConfig, ValidateScrapConfig
+from models.scrap.hulls import FALLBACK_SNAP_PITCHES
 from models.scrap.materials import MATERIALS, PieceClasses
 from models.scrap.pieces import SamplePieceDesign
 from models.scrap.writers import (
@@ -30,7 +34,7 @@ from models.scrap.writers import (
 )
 
 # Bump whenever a change alters generated files, so stale cache folders are not reused.
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 # Environment variable naming the cache root.
 CACHE_ENVIRONMENT_VARIABLE = "SCRAPSORT_CACHE"
 MANIFEST_FILE_NAME = "manifest.json"
@@ -101,6 +105,18 @@ def AssignClasses(config: ScrapConfig, count: int, rng: np.random.Generator) -> 
     return [labels[index] for index in rng.permutation(count)]
 
 
+def FindLoadDefect(sdf_path: pathlib.Path) -> str | None:
+    """Loads the model into a scratch plant; Drake's error message if it fails, else None."""
+    plant = MultibodyPlant(time_step=0.001)
+    scene_graph = SceneGraph()  # Must outlive the plant's use of it.
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    try:
+        Parser(plant).AddModels(str(sdf_path))
+    except RuntimeError as error:
+        return str(error)
+    return None
+
+
 def _WritePiece(
     folder: pathlib.Path,
     model_name: str,
@@ -130,27 +146,38 @@ def _WritePiece(
         WriteMtl(folder / f"{stem}.mtl", material.name, texture_name)
         WriteVisualObj(folder / f"{stem}.obj", part.mesh, f"{stem}.mtl", material.name)
         visuals.append((stem, f"{stem}.obj"))
-    collisions = []
-    for index, hull in enumerate(body.hulls):
-        collisions.append(f"collision_{index}.obj")
-        WriteHullObj(folder / collisions[-1], hull)
     sdf_name = f"{model_name}.sdf"
-    WriteSdf(
-        folder / sdf_name,
-        SdfContents(
-            model_name=model_name,
-            mass=body.mass,
-            inertia=body.inertia,
-            visuals=tuple(visuals),
-            collisions=tuple(collisions),
-            friction=config.friction,
-            hunt_crossley_dissipation=config.hunt_crossley_dissipation,
-            point_contact_stiffness=config.point_contact_stiffness,
-            hydroelastic_modulus=config.hydroelastic_modulus,
-            rigid_hulls=tuple(material in config.rigid_hydroelastic_materials
-                              for material in body.hull_materials),
-        ),
-    )
+    # Drake builds each compliant hull's pressure field when the model is loaded; a hull with
+    # a sliver face can make a degenerate field element. Such a piece gets coarser hulls.
+    for snap_pitch in (None, *FALLBACK_SNAP_PITCHES):
+        if snap_pitch is not None:
+            body = RehullPieceBody(body, snap_pitch)
+        collisions = []
+        for index, hull in enumerate(body.hulls):
+            collisions.append(f"collision_{index}.obj")
+            WriteHullObj(folder / collisions[-1], hull)
+        WriteSdf(
+            folder / sdf_name,
+            SdfContents(
+                model_name=model_name,
+                mass=body.mass,
+                inertia=body.inertia,
+                visuals=tuple(visuals),
+                collisions=tuple(collisions),
+                friction=config.friction,
+                hunt_crossley_dissipation=config.hunt_crossley_dissipation,
+                point_contact_stiffness=config.point_contact_stiffness,
+                hydroelastic_modulus=config.hydroelastic_modulus,
+                hydroelastic_margin=config.hydroelastic_margin,
+                rigid_hulls=tuple(material in config.rigid_hydroelastic_materials
+                                  for material in body.hull_materials),
+            ),
+        )
+        defect = FindLoadDefect(folder / sdf_name)
+        if defect is None:
+            break
+    else:
+        raise RuntimeError(f"{model_name}: Drake cannot load the generated piece: {defect}")
     entry = {
         "model_name": model_name,
         "piece_class": piece_class,

@@ -11,6 +11,8 @@ MAX_HULL_VERTICES = 100
 # corners otherwise make sliver triangles, and Drake's compliant hydroelastic volume mesh of the
 # hull (a tetrahedron from each face to the centroid) then has degenerate elements.
 HULL_SNAP_PITCH = 2.5e-4
+# Coarser pitches tried, in order, when Drake finds a hull's hydroelastic field degenerate.
+FALLBACK_SNAP_PITCHES = (5e-4, 1e-3, 2e-3)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -23,15 +25,15 @@ class HullMesh:
     faces: np.ndarray
 
 
-def ComputeConvexHullMesh(points: np.ndarray) -> HullMesh:
+def ComputeConvexHullMesh(points: np.ndarray, snap_pitch: float = HULL_SNAP_PITCH) -> HullMesh:
     """Convex hull of ``points`` with outward-facing triangles.
 
     Raises:
         ValueError: If the points are degenerate (flat) or the hull has more than
             MAX_HULL_VERTICES corners.
     """
-    points = np.unique(np.round(np.asarray(points, dtype=float) / HULL_SNAP_PITCH), axis=0)
-    points = points * HULL_SNAP_PITCH
+    points = np.unique(np.round(np.asarray(points, dtype=float) / snap_pitch), axis=0)
+    points = points * snap_pitch
     hull = ConvexHull(points)
     corner_indices = np.sort(hull.vertices)
     if corner_indices.size > MAX_HULL_VERTICES:

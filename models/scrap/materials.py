@@ -19,8 +19,12 @@ class PieceClasses:
     AL = "Al"
     # Fragment of a thick-walled brass fitting (short tube or elbow).
     BRASS = "brass"
+    # Stator parts (paper Sec. VI-C): an enamelled copper coil bundle, and a fragment of the
+    # silicon steel lamination stack. Their colours are alike; their textures differ.
+    COIL = "coil"
+    STEEL = "steel"
     # Every class, in a fixed order.
-    ALL = (CU, CU_AL, AL, BRASS)
+    ALL = (CU, CU_AL, AL, BRASS, COIL, STEEL)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,12 +41,19 @@ class Material:
     oxide_color: tuple[float, float, float]
     # Colour of the patina that appears inside strongly oxidised blotches.
     patina_color: tuple[float, float, float]
+    # Surface pattern of the texture: "" (none), "windings" (wire turns across a coil) or
+    # "laminations" (the edges of stacked steel sheets).
+    pattern: str = ""
 
 
 COPPER = "copper"
 ALUMINIUM = "aluminium"
 BRASS = "brass"
 STEEL = "steel"
+ENAMELLED_COPPER = "enamelled_copper"
+SILICON_STEEL = "silicon_steel"
+PATTERN_WINDINGS = "windings"
+PATTERN_LAMINATIONS = "laminations"
 
 MATERIALS: dict[str, Material] = {
     COPPER: Material(
@@ -73,6 +84,22 @@ MATERIALS: dict[str, Material] = {
         oxide_color=(0.45, 0.25, 0.12),
         patina_color=(0.55, 0.30, 0.12),
     ),
+    ENAMELLED_COPPER: Material(
+        name=ENAMELLED_COPPER,
+        density=8900.0,
+        base_color=(0.46, 0.30, 0.19),
+        oxide_color=(0.30, 0.20, 0.13),
+        patina_color=(0.34, 0.26, 0.18),
+        pattern=PATTERN_WINDINGS,
+    ),
+    SILICON_STEEL: Material(
+        name=SILICON_STEEL,
+        density=7650.0,
+        base_color=(0.44, 0.33, 0.24),
+        oxide_color=(0.40, 0.22, 0.12),
+        patina_color=(0.36, 0.24, 0.15),
+        pattern=PATTERN_LAMINATIONS,
+    ),
 }
 
 # Materials each piece class is made of, in the order their parts are written.
@@ -81,4 +108,6 @@ CLASS_MATERIALS: dict[str, tuple[str, ...]] = {
     PieceClasses.CU_AL: (COPPER, ALUMINIUM),
     PieceClasses.AL: (ALUMINIUM,),
     PieceClasses.BRASS: (BRASS,),
+    PieceClasses.COIL: (ENAMELLED_COPPER,),
+    PieceClasses.STEEL: (SILICON_STEEL,),
 }

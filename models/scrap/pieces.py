@@ -17,7 +17,14 @@ from models.scrap.fins import (
     ClumpPlateDesign,
     FinDesign,
 )
-from models.scrap.materials import ALUMINIUM, BRASS, COPPER, PieceClasses
+from models.scrap.materials import (
+    ALUMINIUM,
+    BRASS,
+    COPPER,
+    ENAMELLED_COPPER,
+    SILICON_STEEL,
+    PieceClasses,
+)
 from models.scrap.mesh import ConcatenateMeshes, TriangleMesh
 from models.scrap.plates import SamplePlateDeformation
 from models.scrap.tube import (
@@ -135,6 +142,42 @@ def SampleBrassTube(rng: np.random.Generator) -> TubeDesign:
     )
 
 
+def SampleCoilBundle(rng: np.random.Generator) -> TubeDesign:
+    """An end turn of a stator coil: a thick, round, curved bundle of enamelled wire."""
+    outer_radius = float(rng.uniform(0.006, 0.009))
+    flatten = rng.uniform(0.8, 1.0, size=2)
+    return TubeDesign(
+        outer_radius=outer_radius,
+        wall_thickness=float(rng.uniform(0.4, 0.6) * outer_radius),
+        **_SampleBend(rng, float(rng.uniform(math.radians(30), math.radians(140)))),
+        flatten_start=float(flatten[0]),
+        flatten_end=float(flatten[1]),
+        crush_angle=float(rng.uniform(0.0, math.pi)),
+        dent_amplitude=float(rng.uniform(0.00002, 0.00008)),
+        dent_modes=_SampleDentModes(rng),
+        cut_slopes=(float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.3, 0.3))),
+        cut_phases=(float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0, 2 * math.pi))),
+    )
+
+
+def SampleLaminationStack(rng: np.random.Generator) -> TubeDesign:
+    """A fragment of a stator's silicon steel stack: a flat, nearly straight, thick slab."""
+    outer_radius = float(rng.uniform(0.008, 0.011))
+    flatten = rng.uniform(0.5, 0.65, size=2)
+    return TubeDesign(
+        outer_radius=outer_radius,
+        wall_thickness=float(rng.uniform(0.3, 0.4) * outer_radius),
+        **_SampleBend(rng, float(rng.uniform(0.0, math.radians(25)))),
+        flatten_start=float(flatten[0]),
+        flatten_end=float(flatten[1]),
+        crush_angle=float(rng.uniform(0.0, math.pi)),
+        dent_amplitude=float(rng.uniform(0.00001, 0.00004)),
+        dent_modes=_SampleDentModes(rng),
+        cut_slopes=(float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2))),
+        cut_phases=(float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0, 2 * math.pi))),
+    )
+
+
 def SampleFin(rng: np.random.Generator) -> FinDesign:
     """A fin fragment: sticking out of the tube (60 %) or flat under it (40 %)."""
     return FinDesign(
@@ -205,6 +248,10 @@ def SamplePieceDesign(piece_class: str, rng: np.random.Generator) -> PieceDesign
         return PieceDesign(piece_class, None, ALUMINIUM, (), SampleClumpPlates(rng))
     if piece_class == PieceClasses.BRASS:
         return PieceDesign(piece_class, SampleBrassTube(rng), BRASS, (), ())
+    if piece_class == PieceClasses.COIL:
+        return PieceDesign(piece_class, SampleCoilBundle(rng), ENAMELLED_COPPER, (), ())
+    if piece_class == PieceClasses.STEEL:
+        return PieceDesign(piece_class, SampleLaminationStack(rng), SILICON_STEEL, (), ())
     raise ValueError(f"unknown piece class {piece_class!r}")
 
 

@@ -128,22 +128,28 @@ class SdfContents:
     hydroelastic_modulus: float = -1.0
     # Per hull (same order as ``collisions``): whether it is rigid hydroelastic instead.
     rigid_hulls: tuple[bool, ...] = ()
+    # Hydroelastic margin [m] of the compliant hulls; zero leaves it out.
+    hydroelastic_margin: float = 0.0
 
 
 # Collision names of rigid hydroelastic hulls start with this (the station filters their pairs).
 RIGID_HULL_PREFIX = "rigid_"
 
 
-def _HydroelasticLines(modulus: float, rigid: bool) -> list[str]:
+def _HydroelasticLines(modulus: float, rigid: bool, margin: float) -> list[str]:
     """The hydroelastic declaration of one hull (none if the modulus is not positive)."""
     if modulus <= 0.0:
         return []
     if rigid:
         return ["          <drake:rigid_hydroelastic/>"]
-    return [
+    lines = [
         "          <drake:compliant_hydroelastic/>",
         f"          <drake:hydroelastic_modulus>{_Float(modulus)}</drake:hydroelastic_modulus>",
     ]
+    if margin > 0.0:
+        lines.append(
+            f"          <drake:hydroelastic_margin>{_Float(margin)}</drake:hydroelastic_margin>")
+    return lines
 
 
 def WriteSdf(path: pathlib.Path, contents: SdfContents) -> None:
@@ -205,7 +211,8 @@ def WriteSdf(path: pathlib.Path, contents: SdfContents) -> None:
             "          </mesh>",
             "        </geometry>",
             *proximity,
-            *_HydroelasticLines(contents.hydroelastic_modulus, rigid),
+            *_HydroelasticLines(contents.hydroelastic_modulus, rigid,
+                                contents.hydroelastic_margin),
             closing,
             "      </collision>",
         ]

@@ -22,11 +22,13 @@ import numpy as np
 
 from perception.color.segmentation import (
     FitBackgroundBoxes,
+    FitWorkspacePolygon,
     HsvBox,
     Segment,
     SegmentationConfig,
     SmoothImage,
     ToHsv,
+    WorkspaceMask,
 )
 from perception.datasets.coco import CocoSplit, DatasetError, LabeledImage, WriteJsonAtomically
 from perception.detections import BoundingBox, Detection
@@ -47,9 +49,12 @@ KERNEL_SIZES = (5, 7, 9)
 BACKGROUND_BOX_COUNTS = (1, 2, 3, 4)
 BACKGROUND_PERCENTILES = (98.0, 99.5)
 BACKGROUND_MARGINS = (3, 8, 14)
+MINIMUM_COMPONENT_PIXELS = (40, 100, 200)
 # Grid of the HSV_Al box (aluminium is unsaturated and bright): max saturation, min value.
 AL_MAX_SATURATION = (25, 40, 60, 80)
 AL_MIN_VALUE = (80, 120, 160)
+# Growth of the workspace polygon beyond the labeled pieces, pixels.
+WORKSPACE_MARGIN_PIXELS = 6
 # Histogram bins per channel of the SVM features.
 HISTOGRAM_BINS = 16
 SVM_C = (1.0, 10.0, 100.0)
@@ -92,9 +97,12 @@ class ColorModel:
         if self.kind == PIXEL_COUNTING:
             return _PixelCountingClass(self.pixel_counting, hsv[mask])
         features = HistogramFeatures(rgb, mask, self.kind)[None, :]
-        probabilities = self.svm.predict_proba(features)[0]
-        best = int(np.argmax(probabilities))
-        return str(self.svm.classes_[best]), float(probabilities[best])
+        piece_class = str(self.svm.predict(features)[0])
+        # Confidence from the decision margin (sigmoid of the distance to the boundary).
+        margin = np.atleast_1d(self.svm.decision_function(features)[0])
+        distance = abs(float(margin[0])) if margin.size == 1 else float(
+            np.sort(margin)[-1] - np.sort(margin)[-2])
+        return piece_class, float(1.0 / (1.0 + np.exp(-distance)))
 
     def Save(self, path: pathlib.Path) -> None:
         """JSON header (kind, classes, tuned values); the SVM pickled beside it."""
@@ -130,6 +138,7 @@ def LoadColorModel(path: pathlib.Path, expected_classes: tuple[str, ...] | None 
             kernel_size=int(segmentation["kernel_size"]),
             background=[HsvBox(**box) for box in segmentation["background"]],
             minimum_component_pixels=int(segmentation["minimum_component_pixels"]),
+            workspace_polygon=[[int(u), int(v)] for u, v in segmentation["workspace_polygon"]],
         )
         counting = None
         if header.get("pixel_counting"):
@@ -216,8 +225,8 @@ def _Matches(components: list[np.ndarray], truth: LabeledImage) -> list[tuple[in
     return matches
 
 
-def TuneSegmentation(images: list[_TuningImage], rng: np.random.Generator
-                     ) -> tuple[SegmentationConfig, dict]:
+def TuneSegmentation(images: list[_TuningImage], rng: np.random.Generator,
+                     workspace_polygon: list[list[int]]) -> tuple[SegmentationConfig, dict]:
     """Grid search of kernel and background boxes maximising instance F1 (IoU >= 0.5)."""
     best, best_score, best_entry = None, -1.0, {}
     for kernel in KERNEL_SIZES:
@@ -227,31 +236,43 @@ def TuneSegmentation(images: list[_TuningImage], rng: np.random.Generator
             for instance in image.truth.instances:
                 covered |= instance.mask
             covered = cv2.dilate(covered.astype(np.uint8), np.ones((kernel + 4,) * 2, np.uint8))
-            background.append(image.smoothed_hsv[kernel][covered == 0])
+            inside = WorkspaceMask(covered.shape, workspace_polygon)
+            background.append(image.smoothed_hsv[kernel][(covered == 0) & inside])
         pixels = np.concatenate(background)
         for count in BACKGROUND_BOX_COUNTS:
             for percentile in BACKGROUND_PERCENTILES:
                 for margin in BACKGROUND_MARGINS:
                     boxes = FitBackgroundBoxes(pixels, count, percentile, margin,
                                                np.random.default_rng(rng.integers(2**31)))
-                    config = SegmentationConfig(kernel_size=kernel, background=boxes)
-                    score = _SegmentationF1(images, config)
-                    if score > best_score:
-                        best, best_score = config, score
-                        best_entry = {"kernel_size": kernel, "boxes": count,
-                                      "percentile": percentile, "margin": margin,
-                                      "train_instance_f1": score}
+                    config = SegmentationConfig(
+                        kernel_size=kernel, background=boxes,
+                        minimum_component_pixels=min(MINIMUM_COMPONENT_PIXELS),
+                        workspace_polygon=workspace_polygon)
+                    for minimum, score in _SegmentationF1(images, config).items():
+                        if score > best_score:
+                            best = dataclasses.replace(config,
+                                                       minimum_component_pixels=minimum)
+                            best_score = score
+                            best_entry = {"kernel_size": kernel, "boxes": count,
+                                          "percentile": percentile, "margin": margin,
+                                          "minimum_component_pixels": minimum,
+                                          "train_instance_f1": score}
     return best, best_entry
 
 
-def _SegmentationF1(images: list[_TuningImage], config: SegmentationConfig) -> float:
-    matched = predicted = truth = 0
+def _SegmentationF1(images: list[_TuningImage], config: SegmentationConfig) -> dict[int, float]:
+    """Instance F1 (IoU >= 0.5) of the segmentation for each minimum component size."""
+    counts = {minimum: [0, 0, 0] for minimum in MINIMUM_COMPONENT_PIXELS}
     for image in images:
         _, components = Segment(image.rgb, config)
-        matched += len(_Matches(components, image.truth))
-        predicted += len(components)
-        truth += len(image.truth.instances)
-    return 2.0 * matched / max(1, predicted + truth)
+        areas = [int(component.sum()) for component in components]
+        for minimum, count in counts.items():
+            kept = [c for c, area in zip(components, areas, strict=True) if area >= minimum]
+            count[0] += len(_Matches(kept, image.truth))
+            count[1] += len(kept)
+            count[2] += len(image.truth.instances)
+    return {minimum: 2.0 * matched / max(1, predicted + truth)
+            for minimum, (matched, predicted, truth) in counts.items()}
 
 
 def _TrainingSamples(images: list[_TuningImage], config: SegmentationConfig):
@@ -284,7 +305,10 @@ def FitColorModel(kind: str, train: CocoSplit, seed: int = 0) -> ColorModel:
         raise ValueError(f"unknown colour model {kind!r}")
     rng = np.random.default_rng([seed, 11])
     images = _LoadTuningImages(train, TUNING_IMAGES, rng)
-    segmentation, tuning = TuneSegmentation(images, rng)
+    polygon = FitWorkspacePolygon(
+        [instance.mask for labeled in train.images for instance in labeled.instances],
+        WORKSPACE_MARGIN_PIXELS)
+    segmentation, tuning = TuneSegmentation(images, rng, polygon)
     samples = _TrainingSamples(_LoadTuningImages(train, len(train.images), rng), segmentation)
     classes = list(train.classes)
     if not samples:
@@ -350,7 +374,7 @@ def _FitSvm(samples, kind: str, seed: int):
     features = np.stack([HistogramFeatures(rgb, mask, kind) for rgb, _, mask, _ in samples])
     labels = np.array([label for *_, label in samples])
     folds = min(3, int(min(np.unique(labels, return_counts=True)[1])))
-    estimator = SVC(kernel="rbf", probability=True, class_weight="balanced", random_state=seed)
+    estimator = SVC(kernel="rbf", class_weight="balanced", random_state=seed)
     if folds < 2:
         estimator.fit(features, labels)
         return estimator, {"C": estimator.C, "gamma": estimator.gamma, "cv": None}

@@ -31,6 +31,9 @@ class SegmentationConfig:
     background: list[HsvBox] = dataclasses.field(default_factory=list)
     # Components smaller than this are noise, pixels.
     minimum_component_pixels: int = 40
+    # The workspace region of the image, a polygon of (u, v) pixel corners; pixels outside it
+    # (table, bins, the tray's rim) are never pieces. Empty: the whole image.
+    workspace_polygon: list[list[int]] = dataclasses.field(default_factory=list)
 
 
 def SmoothImage(rgb: np.ndarray, kernel_size: int) -> np.ndarray:
@@ -66,10 +69,34 @@ def Components(mask: np.ndarray, minimum_pixels: int) -> list[np.ndarray]:
             if stats[index, cv2.CC_STAT_AREA] >= minimum_pixels]
 
 
+def WorkspaceMask(shape: tuple[int, int], polygon: list[list[int]]) -> np.ndarray:
+    """The pixels inside the workspace polygon (all pixels if it is empty)."""
+    if not polygon:
+        return np.ones(shape, bool)
+    mask = np.zeros(shape, np.uint8)
+    cv2.fillPoly(mask, [np.array(polygon, np.int32)], 1)
+    return mask > 0
+
+
+def FitWorkspacePolygon(object_masks: list[np.ndarray], margin: int) -> list[list[int]]:
+    """The convex hull of every labeled piece pixel of the training images, grown by
+    ``margin`` pixels: where pieces can lie."""
+    union = np.logical_or.reduce(object_masks)
+    rows, columns = np.nonzero(union)
+    hull = cv2.convexHull(np.stack([columns, rows], axis=1).astype(np.int32))[:, 0, :]
+    center = hull.mean(axis=0)
+    offsets = hull - center
+    lengths = np.maximum(np.linalg.norm(offsets, axis=1, keepdims=True), 1e-9)
+    grown = hull + margin * offsets / lengths
+    return [[int(round(u)), int(round(v))] for u, v in grown]
+
+
 def Segment(rgb: np.ndarray, config: SegmentationConfig) -> tuple[np.ndarray, list[np.ndarray]]:
     """Lines 1-4: the smoothed HSV image and the components (candidate pieces)."""
     hsv = ToHsv(SmoothImage(rgb, config.kernel_size))
-    foreground = CleanMask(ForegroundMask(hsv, config), config.kernel_size)
+    foreground = ForegroundMask(hsv, config) & WorkspaceMask(hsv.shape[:2],
+                                                             config.workspace_polygon)
+    foreground = CleanMask(foreground, config.kernel_size)
     return hsv, Components(foreground, config.minimum_component_pixels)
 
 

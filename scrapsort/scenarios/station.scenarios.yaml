@@ -79,3 +79,19 @@ al-cu-brass-lighting:
       intensity: [0.5, 1.4]
       color_temperature: [2700.0, 9000.0]
       max_tilt_degrees: 50.0
+
+# Sec. VI-C: stator parts, enamelled copper coils vs silicon steel; alike in colour, different
+# in texture. 100 labeled images as the paper, plus 25 for testing.
+stator:
+  <<: *default
+  scrap:
+    class_fractions: {coil: 0.6, steel: 0.4}
+    longest_dimension_range: [0.035, 0.065]
+  bins:
+    - {piece_class: coil, center: [0.05, 0.40], color: [0.5, 0.35, 0.2, 1.0]}
+    - {piece_class: steel, center: [0.05, -0.40], color: [0.4, 0.4, 0.42, 1.0]}
+  dataset:
+    images: 125
+    test_fraction: 0.2
+    pieces_per_image: [2, 6]
+    spreads: {sparse: 0.5, touching: 0.3, overlapping: 0.2}
