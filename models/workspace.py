@@ -13,6 +13,13 @@ RIGID_SURFACE_STIFFNESS = 1.0e6
 # hydroelastic patches: point contact between boxes and convex meshes is unreliable in Drake
 # 1.51 (a resting piece sinks through the floor).
 SURFACE_HYDROELASTIC_MODULUS = 5.0e7
+# Hydroelastic margin of the workspace surfaces, m: contact with a falling piece enters the
+# solver this far before the surfaces touch (no force until they do), so a fast, light piece
+# does not first sink a whole time step into the floor. Without it such an impact could kick a
+# piece into a spin that the discrete step's explicit gyroscopic terms then blow up. (A margin
+# on the pieces' own hulls does the same but makes Drake 1.51 throw on some contacts between
+# a margin hull and a rigid aluminium hull.)
+SURFACE_HYDROELASTIC_MARGIN = 1.0e-3
 # How far a tray or bin floor reaches below its frame, m (see OpenBoxParts).
 FLOOR_DEPTH_BELOW = 0.03
 
@@ -31,6 +38,7 @@ _BOX_TEMPLATE = """
           <drake:point_contact_stiffness>{stiffness}</drake:point_contact_stiffness>
           <drake:compliant_hydroelastic/>
           <drake:hydroelastic_modulus>{modulus}</drake:hydroelastic_modulus>
+          <drake:hydroelastic_margin>{margin}</drake:hydroelastic_margin>
         </drake:proximity_properties>
       </collision>"""
 
@@ -61,6 +69,7 @@ def StaticModelSdf(
             friction=f"{friction:g}",
             stiffness=f"{RIGID_SURFACE_STIFFNESS:g}",
             modulus=f"{SURFACE_HYDROELASTIC_MODULUS:g}",
+            margin=f"{SURFACE_HYDROELASTIC_MARGIN:g}",
         )
         for box in boxes
     )

@@ -52,11 +52,11 @@ class ScrapConfig:
     # then touch the tray, each other and the pads over contact patches. (Drake 1.51's point
     # contact between convex meshes and boxes lets a resting piece sink through the floor.)
     hydroelastic_modulus: float = 2.0e8
-    # Hydroelastic margin [m] of the compliant hulls: contact enters the solver this far before
-    # the surfaces touch (with no force until they do), so a fast, light piece meeting the tray
-    # does not first sink a whole time step into it; without it such an impact could kick a
-    # piece into a spin that the discrete step's explicit gyroscopic terms then blow up.
-    hydroelastic_margin: float = 1.0e-3
+    # Hydroelastic margin [m] of the compliant hulls (contact enters the solver this far before
+    # the surfaces touch). Zero: the workspace surfaces carry the margin instead (see
+    # models/workspace.py), because in Drake 1.51 a margin hull meeting a rigid aluminium hull
+    # can throw on a degenerate contact polygon.
+    hydroelastic_margin: float = 0.0
     # Materials whose hulls are rigid hydroelastic instead of compliant: the 1 mm aluminium
     # fins, whose compliant pressure field is too thin to stop a closing pad from slipping into
     # them (the piece then sticks to the pad). Two rigid hulls would meet by point contact,

@@ -20,6 +20,7 @@ import hashlib
 import json
 import pathlib
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable
 
@@ -60,6 +61,8 @@ BACKGROUND_COLOR = (0.25, 0.25, 0.27)
 # piece size, and of an "overlapping" heap, m.
 TOUCHING_RADIUS_PER_ROOT_PIECE = 0.55
 OVERLAPPING_RADIUS = 0.04
+# Scenes drawn for one image before giving up (see _GenerateImageWithRetries).
+MAX_SCENE_ATTEMPTS = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,10 +97,14 @@ def _SpreadPile(scenario: Scenario, spread: str, count: int) -> PileConfig:
     return PileConfig(kind="pile", center=center, radius=OVERLAPPING_RADIUS, drop_height=0.01)
 
 
-def GenerateImage(scenario: Scenario, seed: int, index: int, work_dir: pathlib.Path) -> dict:
-    """Renders image ``index``; returns its arrays and record (not yet written)."""
+def GenerateImage(scenario: Scenario, seed: int, index: int, work_dir: pathlib.Path,
+                  attempt: int = 0) -> dict:
+    """Renders image ``index``; returns its arrays and record (not yet written).
+
+    ``attempt`` > 0 redraws the whole scene (after the simulator failed on the previous one).
+    """
     config = scenario.dataset
-    rng = np.random.default_rng([seed, index])
+    rng = np.random.default_rng([seed, index] if attempt == 0 else [seed, index, attempt])
     count = int(rng.integers(config.pieces_per_image[0], config.pieces_per_image[1] + 1))
     spread_names = sorted(config.spreads)
     weights = np.array([config.spreads[name] for name in spread_names], dtype=float)
@@ -214,9 +221,7 @@ def GenerateDataset(
             record_path = out / "records" / f"{index:06d}.json"
             if record_path.exists():
                 continue
-            work_dir = work_root / f"{index:06d}"
-            result = GenerateImage(scenario, seed, index, work_dir)
-            shutil.rmtree(work_dir, ignore_errors=True)
+            result = _GenerateImageWithRetries(scenario, seed, index, work_root)
             stem = f"{index:06d}.png"
             WritePngAtomically(out / "images" / stem, result["rgb"])
             WritePngAtomically(out / "depth" / stem, result["depth_mm"])
@@ -253,6 +258,34 @@ def GenerateDataset(
             counts[instance["piece_class"]] += 1
     return DatasetSummary(out=out, images=images, images_generated_now=generated_now,
                           instances=counts, complete=True)
+
+
+def _GenerateImageWithRetries(scenario: Scenario, seed: int, index: int,
+                              work_root: pathlib.Path) -> dict:
+    """GenerateImage, redrawing the scene if Drake's contact geometry fails on it.
+
+    Drake 1.51's hydroelastic contact can, rarely (about one scene in several hundred here),
+    throw on a degenerate intersection of two convex hulls. The scene is then redrawn from a
+    seed derived from (seed, index, attempt), so the dataset stays deterministic; the failures
+    are kept in the image's record.
+    """
+    failures = []
+    for attempt in range(MAX_SCENE_ATTEMPTS):
+        work_dir = work_root / f"{index:06d}-{attempt}"
+        try:
+            result = GenerateImage(scenario, seed, index, work_dir, attempt)
+        except RuntimeError as error:
+            failures.append(str(error).splitlines()[0][:300])
+            print(f"image {index}: simulation failed ({failures[-1]}); redrawing the scene",
+                  file=sys.stderr)
+            continue
+        finally:
+            shutil.rmtree(work_dir, ignore_errors=True)
+        result["conditions"]["attempt"] = attempt
+        result["conditions"]["failed_attempts"] = failures
+        return result
+    raise RuntimeError(f"image {index}: the simulation failed on {MAX_SCENE_ATTEMPTS} scenes in "
+                       f"a row; last error: {failures[-1]}")
 
 
 def _DoneCount(out: pathlib.Path) -> int:
