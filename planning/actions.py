@@ -51,6 +51,22 @@ class Outcome(enum.Enum):
     UNREACHABLE = "unreachable"  # Differential IK could not follow the motion.
 
 
+# The fixed taxonomy of failure causes (ActionRecord.failure_cause), in report order.
+FAILURE_CAUSES = (
+    "missed",  # Nothing between the pads after closing.
+    "collision",  # The fingers landed on a piece.
+    "dropped_in_transit",  # Held after the lift, slipped or dropped before the bin.
+    "stuck_to_gripper",  # Still on the pads after the release.
+    "multi_pick",  # Several pieces carried into a bin at once.
+    "wrong_bin",  # One piece put into another class's bin (misclassified).
+    "pushed_out_of_workspace",  # A piece left the tray and landed in no bin.
+    "unreachable",  # Differential IK could not follow the motion.
+    "timeout",  # The action did not finish in its time budget.
+)
+# Radius around an action point within which pieces count as its clutter, m.
+CLUTTER_RADIUS = 0.05
+
+
 @dataclasses.dataclass(frozen=True)
 class ActionRecord:
     """One line of episode.jsonl."""
@@ -69,3 +85,7 @@ class ActionRecord:
     pieces_moved: list[str]  # Pieces that moved by more than 5 mm.
     pieces_into_bins: dict[str, str]  # Piece name -> bin class it ended in, this action.
     pieces_out_of_workspace: list[str]  # Pieces that left the tray and are in no bin.
+    # Clutter when the action started: pieces in the tray, and of them those whose centre lay
+    # within CLUTTER_RADIUS of the action point (x, y).
+    pieces_in_tray_before: int = 0
+    pieces_near_action: int = 0

@@ -16,7 +16,7 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from planning.actions import Action, ActionRecord, GraspAction, Outcome
+from planning.actions import CLUTTER_RADIUS, Action, ActionRecord, GraspAction, Outcome
 from planning.judge import (
     TRAY,
     FingerContactForce,
@@ -250,6 +250,7 @@ class Planner(LeafSystem):
             pieces_moved=judgement.pieces_moved,
             pieces_into_bins=judgement.pieces_into_bins,
             pieces_out_of_workspace=judgement.pieces_out_of_workspace,
+            **_Clutter(action, state.positions_before, state.locations_before),
         )
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":
@@ -258,6 +259,13 @@ class Planner(LeafSystem):
             state, action=None, plan=None, action_index=state.action_index + 1,
             last_grasp_failed=last_grasp_failed, records=state.records + (record,),
         )
+
+
+def _Clutter(action: Action, positions: np.ndarray, locations) -> dict[str, int]:
+    in_tray = [p for p, location in zip(positions, locations, strict=True) if location == TRAY]
+    near = [p for p in in_tray
+            if np.hypot(p[0] - action.x, p[1] - action.y) <= CLUTTER_RADIUS]
+    return {"pieces_in_tray_before": len(in_tray), "pieces_near_action": len(near)}
 
 
 def _Rounded(value: float | None) -> float | None:

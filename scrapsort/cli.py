@@ -3,8 +3,10 @@
   scrapsort episode [--scenario NAME_OR_FILE] [--seed N] [--pieces N] [--policy NAME]
                     [--out DIR] [--set YAML]
   scrapsort dataset --scenario NAME --images N --seed S --out DIR
-  scrapsort evaluate --model {color,svm-hsv,svm-rgb,ground-truth} --dataset DIR
-                     [--train DIR] [--out DIR]
+  scrapsort evaluate --model {color,svm-hsv,svm-rgb} --dataset DIR [--train DIR] [--out DIR]
+  scrapsort campaign --scenario NAME --episodes N --seeds A:B --policy P --workers K --out DIR
+                     [--ray [ADDRESS]]
+  scrapsort analyze DIR [--compare DIR2] [--out REPORT_DIR]
 
 Every bad input (malformed or unknown scenario fields, missing files, impossible requests) is
 answered with one line on stderr and exit code 2.
@@ -84,6 +86,42 @@ def _EvaluateCommand(arguments: argparse.Namespace) -> int:
     return 0
 
 
+def _CampaignCommand(arguments: argparse.Namespace) -> int:
+    from scrapsort.campaign import ParseSeeds, RunCampaign
+
+    seeds = ParseSeeds(arguments.seeds, arguments.episodes)
+    if arguments.workers is not None and arguments.workers < 1:
+        raise UserInputError(f"--workers must be at least 1, got {arguments.workers}")
+    results = RunCampaign(scenario=arguments.scenario, seeds=seeds, policy=arguments.policy,
+                          workers=arguments.workers, out=pathlib.Path(arguments.out),
+                          overrides=arguments.set, record_replay=not arguments.no_replay,
+                          ray_address=arguments.ray)
+    done = sum(1 for r in results if r.status == "done")
+    print(json.dumps({"out": arguments.out, "episodes": len(results), "done": done,
+                      "failed": [r.seed for r in results if r.status == "failed"]}, indent=2))
+    return 0
+
+
+def _AnalyzeCommand(arguments: argparse.Namespace) -> int:
+    from scrapsort.analysis import Analyze
+    from scrapsort.report import WriteReport
+
+    directories = [pathlib.Path(arguments.campaign)]
+    if arguments.compare:
+        directories.append(pathlib.Path(arguments.compare))
+    analyses = [Analyze(directory) for directory in directories]
+    labels = [f"{d.name} ({a['policy'] or 'scenario policy'})" for a, d in
+              zip(analyses, directories, strict=True)]
+    out = pathlib.Path(arguments.out) if arguments.out else directories[0] / "report"
+    path = WriteReport(analyses, labels, directories, out)
+    print(json.dumps({label: {k: a[k] for k in ("episodes_done", "pieces", "actions",
+                                                "actions_per_piece", "grasp_success_rate",
+                                                "purity_per_bin", "failure_causes")}
+                      for label, a in zip(labels, analyses, strict=True)}, indent=2))
+    print(f"report: {path}", file=sys.stderr)
+    return 0
+
+
 def _MergeOverrides(overrides: dict, text: str) -> dict:
     try:
         extra = yaml.safe_load(text)
@@ -142,6 +180,29 @@ def MakeParser() -> argparse.ArgumentParser:
     evaluate.add_argument("--load-model", help="a saved model file instead of fitting one")
     evaluate.add_argument("--out", help="report folder (JSON, Markdown and the fitted model)")
     evaluate.set_defaults(handler=_EvaluateCommand)
+
+    campaign = commands.add_parser(
+        "campaign", help="run many seeded episodes in parallel processes (resumable)")
+    campaign.add_argument("--scenario", default=DEFAULT_SCENARIO_NAME,
+                          help="scenario name or YAML file (default: %(default)s)")
+    campaign.add_argument("--episodes", type=int, help="number of episodes (the first N seeds)")
+    campaign.add_argument("--seeds", help="seed range A:B (A .. B-1; default 0:N)")
+    campaign.add_argument("--policy", help="policy of every episode (default: the scenario's)")
+    campaign.add_argument("--workers", type=int,
+                          help="parallel worker processes (default: one per CPU core)")
+    campaign.add_argument("--out", required=True, help="campaign folder (resumed if it exists)")
+    campaign.add_argument("--set", help="extra YAML overrides of scenario fields")
+    campaign.add_argument("--no-replay", action="store_true", help="do not record replays")
+    campaign.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                          help="run on Ray: a local Ray without ADDRESS, else that cluster")
+    campaign.set_defaults(handler=_CampaignCommand)
+
+    analyze = commands.add_parser(
+        "analyze", help="aggregate a campaign into figures, plots and index.html")
+    analyze.add_argument("campaign", help="campaign folder")
+    analyze.add_argument("--compare", help="a second campaign folder to compare against")
+    analyze.add_argument("--out", help="report folder (default: CAMPAIGN/report)")
+    analyze.set_defaults(handler=_AnalyzeCommand)
     return parser
 
 

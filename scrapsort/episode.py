@@ -54,6 +54,10 @@ class EpisodeSummary:
     wall_time_s: float
     real_time_factor: float
     seconds_per_grasp: float | None
+    # What each bin holds at the end: bin class -> piece class -> count.
+    bin_contents: dict[str, dict[str, int]] = dataclasses.field(default_factory=dict)
+    # Pieces of each class in the episode.
+    pieces_per_class: dict[str, int] = dataclasses.field(default_factory=dict)
 
 
 def _WriteAtomically(path: pathlib.Path, text: str) -> None:
@@ -178,4 +182,22 @@ def _Summarize(scenario: Scenario, records: tuple[ActionRecord, ...], tracked_pi
         real_time_factor=round(sim_time / wall_time, 3) if wall_time > 0 else 0.0,
         seconds_per_grasp=(round(sum(r.end_time - r.start_time for r in successful)
                                  / len(successful), 3) if successful else None),
+        bin_contents=_BinContents(tracked_pieces, locations),
+        pieces_per_class=_CountByClass(tracked_pieces),
     )
+
+
+def _BinContents(tracked_pieces, locations: list[str]) -> dict[str, dict[str, int]]:
+    contents: dict[str, dict[str, int]] = {}
+    for piece, location in zip(tracked_pieces, locations, strict=True):
+        if location.startswith("bin:"):
+            held = contents.setdefault(location.removeprefix("bin:"), {})
+            held[piece.piece_class] = held.get(piece.piece_class, 0) + 1
+    return contents
+
+
+def _CountByClass(tracked_pieces) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for piece in tracked_pieces:
+        counts[piece.piece_class] = counts.get(piece.piece_class, 0) + 1
+    return counts

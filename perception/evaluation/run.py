@@ -14,6 +14,7 @@ from perception.datasets.coco import CocoSplit, LoadCocoSplit, WriteJsonAtomical
 from perception.evaluation.coco_map import MaskAveragePrecision, PredictionRecord
 from perception.evaluation.matching import MatchImage
 from perception.evaluation.metrics import ComputeMetrics, Metrics
+from perception.predictor import InstancePredictor
 from scrapsort.errors import UserInputError
 
 PRECISION_RECALL_NOTE = (
@@ -45,7 +46,7 @@ class EvaluationReport:
 
 
 def MakePredictor(model: str, train: CocoSplit | None, load_model: pathlib.Path | None,
-                  classes: tuple[str, ...]):
+                  classes: tuple[str, ...]) -> InstancePredictor:
     """The named predictor, fitted on ``train`` or loaded from ``load_model``."""
     if model in COLOR_MODELS:
         if load_model is not None:
@@ -58,7 +59,8 @@ def MakePredictor(model: str, train: CocoSplit | None, load_model: pathlib.Path 
     raise UserInputError(f"unknown model '{model}' (available: {', '.join(COLOR_MODELS)})")
 
 
-def Evaluate(predictor, test: CocoSplit) -> tuple[Metrics, dict[str, float], float]:
+def Evaluate(predictor: InstancePredictor,
+             test: CocoSplit) -> tuple[Metrics, dict[str, float], float]:
     """Runs ``predictor`` on every test image; returns metrics, mask mAP and s/image."""
     matches, records = [], []
     category_ids = {name: index + 1 for index, name in enumerate(test.classes)}

@@ -1,0 +1,148 @@
+"""``scrapsort analyze``: aggregates a campaign's episodes into figures, plots and a report.
+
+Everything is computed from the files the episodes wrote (summary.json, episode.jsonl,
+error.json), so a campaign can be analysed offline, long after it ran, and two campaigns can be
+compared side by side.
+"""
+
+import dataclasses
+import json
+import pathlib
+
+from planning.actions import FAILURE_CAUSES
+from scrapsort.campaign import CAMPAIGN_FILE_NAME, ERROR_FILE_NAME, SUMMARY_FILE_NAME
+from scrapsort.errors import UserInputError
+
+# Bins of the grasp confidence for the calibration table and plot.
+CONFIDENCE_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0001)
+# Clutter bins: pieces within CLUTTER_RADIUS of the grasp point, [low, high).
+CLUTTER_BINS = ((0, 1), (1, 2), (2, 4), (4, 1000))
+SORTED = "sorted_correctly"
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeData:
+    seed: int
+    folder: pathlib.Path
+    summary: dict | None  # None if the episode crashed.
+    records: list[dict]
+    error: str | None
+
+
+def LoadCampaign(campaign_dir: pathlib.Path) -> tuple[dict, list[EpisodeData]]:
+    """The campaign's description and every episode that finished (done or failed)."""
+    campaign_dir = pathlib.Path(campaign_dir)
+    path = campaign_dir / CAMPAIGN_FILE_NAME
+    if not path.is_file():
+        raise UserInputError(f"{campaign_dir}: no {CAMPAIGN_FILE_NAME} (not a campaign folder)")
+    try:
+        description = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise UserInputError(f"{path}: corrupt campaign file ({error})") from None
+    episodes = []
+    for seed in description["seeds"]:
+        folder = campaign_dir / "episodes" / f"seed_{seed:06d}"
+        if (folder / SUMMARY_FILE_NAME).exists():
+            summary = _ReadJson(folder / SUMMARY_FILE_NAME)
+            records = [json.loads(line) for line in
+                       (folder / "episode.jsonl").read_text().splitlines() if line.strip()]
+            episodes.append(EpisodeData(seed, folder, summary, records, None))
+        elif (folder / ERROR_FILE_NAME).exists():
+            episodes.append(EpisodeData(seed, folder, None, [],
+                                        _ReadJson(folder / ERROR_FILE_NAME)["error"]))
+    return description, episodes
+
+
+def _ReadJson(path: pathlib.Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise UserInputError(f"{path}: corrupt JSON ({error})") from None
+
+
+def _Rate(numerator: float, denominator: float) -> float | None:
+    return numerator / denominator if denominator else None
+
+
+def _GraspStats(grasps: list[dict]) -> dict:
+    successes = sum(1 for r in grasps if r["outcome"] == SORTED)
+    return {"grasps": len(grasps), "successes": successes,
+            "success_rate": _Rate(successes, len(grasps))}
+
+
+def Analyze(campaign_dir: pathlib.Path) -> dict:
+    """The campaign's figures (all plain JSON values)."""
+    description, episodes = LoadCampaign(campaign_dir)
+    finished = [e for e in episodes if e.summary is not None]
+    records = [r for e in finished for r in e.records]
+    grasps = [r for r in records if r["action_type"] == "grasp"]
+    pieces = sum(e.summary["pieces_total"] for e in finished)
+    sorted_correctly = sum(e.summary["pieces_sorted_correctly"] for e in finished)
+    causes = {cause: 0 for cause in FAILURE_CAUSES}
+    for record in records:
+        cause = record.get("failure_cause")
+        if cause:
+            causes[cause] = causes.get(cause, 0) + 1
+    bins: dict[str, dict[str, int]] = {}
+    per_class: dict[str, int] = {}
+    for episode in finished:
+        for bin_class, held in episode.summary.get("bin_contents", {}).items():
+            for piece_class, count in held.items():
+                bins.setdefault(bin_class, {})
+                bins[bin_class][piece_class] = bins[bin_class].get(piece_class, 0) + count
+        for piece_class, count in episode.summary.get("pieces_per_class", {}).items():
+            per_class[piece_class] = per_class.get(piece_class, 0) + count
+    purity = {bin_class: _Rate(held.get(bin_class, 0), sum(held.values()))
+              for bin_class, held in sorted(bins.items())}
+    recovery = {piece_class: _Rate(bins.get(piece_class, {}).get(piece_class, 0), total)
+                for piece_class, total in sorted(per_class.items())}
+    by_class = {}
+    for record in grasps:
+        by_class.setdefault(record["parameters"].get("target_bin", "?"), []).append(record)
+    by_clutter = {}
+    for low, high in CLUTTER_BINS:
+        chosen = [r for r in grasps if low <= r.get("pieces_near_action", 0) < high]
+        by_clutter[f"{low}-{high - 1}" if high < 1000 else f">={low}"] = _GraspStats(chosen)
+    calibration = []
+    for low, high in zip(CONFIDENCE_BINS[:-1], CONFIDENCE_BINS[1:], strict=True):
+        chosen = [r for r in grasps if low <= r["confidence"] < high]
+        calibration.append({"confidence_low": low, "confidence_high": min(high, 1.0),
+                            **_GraspStats(chosen)})
+    return {
+        "campaign": str(campaign_dir),
+        "scenario": description["scenario"],
+        "policy": description["policy"],
+        "episodes_planned": len(description["seeds"]),
+        "episodes_done": len(finished),
+        "episodes_failed": [{"seed": e.seed, "error": e.error} for e in episodes
+                            if e.summary is None],
+        "pieces": pieces,
+        "pieces_sorted_correctly": sorted_correctly,
+        "actions": len(records),
+        "actions_per_piece": _Rate(len(records), pieces),
+        "pushes": len(records) - len(grasps),
+        **{f"grasp_{key}": value for key, value in _GraspStats(grasps).items()},
+        "failure_causes": causes,
+        "failure_cause_rates_per_action": {c: _Rate(n, len(records)) for c, n in causes.items()},
+        "bin_contents": bins,
+        "purity_per_bin": purity,
+        "recovery_per_class": recovery,
+        "grasps_by_target_class": {k: _GraspStats(v) for k, v in sorted(by_class.items())},
+        "grasps_by_clutter": by_clutter,
+        "confidence_calibration": calibration,
+        "peak_finger_forces": [r["peak_finger_contact_force"] for r in grasps],
+        "actions_per_episode": {str(e.seed): len(e.records) for e in finished},
+        "episodes": [
+            {"seed": e.seed, "folder": str(e.folder.relative_to(campaign_dir)),
+             "status": "done" if e.summary else "failed", "error": e.error,
+             **({k: e.summary[k] for k in ("actions", "grasps", "pushes", "pieces_total",
+                                            "pieces_sorted_correctly", "pieces_in_wrong_bin",
+                                            "pieces_left", "end_reason", "sim_time_s",
+                                            "real_time_factor")} if e.summary else {}),
+             "failed_actions": [
+                 {"index": r["index"], "type": r["action_type"], "outcome": r["outcome"],
+                  "cause": r["failure_cause"], "start_time": r["start_time"],
+                  "snapshot": r.get("snapshot")}
+                 for r in e.records if r.get("failure_cause")]}
+            for e in episodes],
+    }

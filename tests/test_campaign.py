@@ -1,0 +1,174 @@
+"""Campaigns: parallel episodes, resume after a kill, crash records, analysis and the report."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from scrapsort.analysis import Analyze
+from scrapsort.campaign import EpisodeTask, RunCampaign, RunEpisodeTask, _RunOnPool
+from scrapsort.cli import main
+from scrapsort.report import WriteReport
+
+TINY = "{num_pieces: 1, episode: {max_actions: 1}}"
+
+
+class _Bar:
+    failed = 0
+
+    def update(self, n):
+        pass
+
+    def set_postfix(self, **kwargs):
+        pass
+
+    def write(self, *args, **kwargs):
+        pass
+
+
+def test_killed_campaign_resumes_and_records_each_episode_once(tmp_path):
+    out = tmp_path / "campaign"
+    command = [sys.executable, "-m", "scrapsort.cli", "campaign", "--scenario", "small",
+               "--episodes", "3", "--workers", "1", "--no-replay", "--set", TINY,
+               "--out", str(out)]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    first = out / "episodes" / "seed_000000" / "summary.json"
+    deadline = time.time() + 300
+    while not first.exists() and time.time() < deadline and process.poll() is None:
+        time.sleep(0.2)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    assert first.exists()
+    first_bytes = first.read_bytes()
+    results = RunCampaign(scenario="small", seeds=[0, 1, 2], policy=None, workers=2, out=out,
+                          overrides=TINY, record_replay=False, progress=False)
+    assert [r.status for r in results] == ["done", "done", "done"]
+    assert first.read_bytes() == first_bytes, "a finished episode was run again"
+    summaries = sorted(out.glob("episodes/*/summary.json"))
+    assert [p.parent.name for p in summaries] == ["seed_000000", "seed_000001", "seed_000002"]
+    for path in summaries:
+        summary = json.loads(path.read_text())
+        lines = (path.parent / "episode.jsonl").read_text().splitlines()
+        assert len(lines) == summary["actions"] >= 1
+    # Same arguments again: nothing left to run.
+    again = RunCampaign(scenario="small", seeds=[0, 1, 2], policy=None, workers=2, out=out,
+                        overrides=TINY, record_replay=False, progress=False)
+    assert [r.wall_time_s for r in again] == [r.wall_time_s for r in results]
+
+
+def test_a_crashing_episode_is_recorded_and_the_others_finish(tmp_path):
+    good = EpisodeTask(scenario="small", overrides=TINY, seed=4, policy=None,
+                       out_dir=str(tmp_path / "good"), record_replay=False)
+    bad = EpisodeTask(scenario="small", overrides=TINY, seed=5, policy="telepathy",
+                      out_dir=str(tmp_path / "bad"), record_replay=False)
+    _RunOnPool([bad, good], 2, _Bar())
+    assert (tmp_path / "good" / "summary.json").exists()
+    error = json.loads((tmp_path / "bad" / "error.json").read_text())
+    assert "unknown policy 'telepathy'" in error["error"] and error["seed"] == 5
+    assert RunEpisodeTask(bad).status == "failed"
+
+
+def _WriteEpisode(folder, summary, records):
+    folder.mkdir(parents=True)
+    (folder / "summary.json").write_text(json.dumps(summary))
+    (folder / "episode.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+
+
+def _Record(index, action_type, outcome, cause=None, confidence=1.0, force=10.0, near=1,
+            target="Cu"):
+    return {"index": index, "start_time": float(index), "end_time": index + 1.0,
+            "action_type": action_type, "parameters": {"target_bin": target},
+            "confidence": confidence, "outcome": outcome, "failure_cause": cause,
+            "peak_finger_contact_force": force, "pieces_near_action": near}
+
+
+@pytest.fixture
+def fixed_campaign(tmp_path):
+    out = tmp_path / "fixed"
+    out.mkdir()
+    (out / "campaign.json").write_text(json.dumps(
+        {"format": "scrapsort-campaign", "scenario": "small", "overrides": None,
+         "seeds": [0, 1, 2], "policy": "oracle", "record_replay": False}))
+    base = {"actions": 0, "grasps": 0, "pushes": 0, "pieces_in_wrong_bin": 0,
+            "pieces_left": 0, "end_reason": "workspace_empty", "sim_time_s": 10.0,
+            "real_time_factor": 1.0}
+    _WriteEpisode(out / "episodes" / "seed_000000", {
+        **base, "pieces_total": 2, "pieces_sorted_correctly": 2, "actions": 3, "grasps": 2,
+        "pushes": 1, "bin_contents": {"Cu": {"Cu": 1}, "CuAl": {"CuAl": 1}},
+        "pieces_per_class": {"Cu": 1, "CuAl": 1}}, [
+        _Record(0, "push", "pushed"),
+        _Record(1, "grasp", "sorted_correctly", confidence=0.9, near=0),
+        _Record(2, "grasp", "sorted_correctly", confidence=0.7, near=2, target="CuAl"),
+    ])
+    _WriteEpisode(out / "episodes" / "seed_000001", {
+        **base, "pieces_total": 2, "pieces_sorted_correctly": 1, "pieces_in_wrong_bin": 1,
+        "actions": 3, "grasps": 3, "bin_contents": {"Cu": {"Cu": 1, "CuAl": 1}},
+        "pieces_per_class": {"Cu": 1, "CuAl": 1}}, [
+        _Record(0, "grasp", "missed", "missed", confidence=0.3, force=0.0, near=3),
+        _Record(1, "grasp", "wrong_bin", "wrong_bin", confidence=0.9, near=0),
+        _Record(2, "grasp", "sorted_correctly", confidence=0.9, near=1),
+    ])
+    (out / "episodes" / "seed_000002").mkdir()
+    (out / "episodes" / "seed_000002" / "error.json").write_text(
+        json.dumps({"seed": 2, "error": "RuntimeError: boom", "traceback": ""}))
+    return out
+
+
+def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign):
+    a = Analyze(fixed_campaign)
+    assert (a["episodes_planned"], a["episodes_done"]) == (3, 2)
+    assert a["episodes_failed"] == [{"seed": 2, "error": "RuntimeError: boom"}]
+    assert (a["pieces"], a["actions"], a["pushes"], a["grasp_grasps"]) == (4, 6, 1, 5)
+    assert a["actions_per_piece"] == pytest.approx(6 / 4)
+    assert a["grasp_success_rate"] == pytest.approx(3 / 5)
+    assert a["failure_causes"]["missed"] == 1 and a["failure_causes"]["wrong_bin"] == 1
+    assert a["failure_cause_rates_per_action"]["missed"] == pytest.approx(1 / 6)
+    # Bin Cu holds Cu, Cu and one CuAl; bin CuAl one CuAl.
+    assert a["purity_per_bin"] == {"Cu": pytest.approx(2 / 3), "CuAl": 1.0}
+    assert a["recovery_per_class"] == {"Cu": 1.0, "CuAl": 0.5}
+    assert a["grasps_by_target_class"]["Cu"]["success_rate"] == pytest.approx(2 / 4)
+    assert a["grasps_by_clutter"]["0-0"] == {"grasps": 2, "successes": 1, "success_rate": 0.5}
+    assert a["grasps_by_clutter"][">=4"]["grasps"] == 0
+    high = a["confidence_calibration"][-1]
+    assert (high["grasps"], high["successes"]) == (3, 2)  # Confidences 0.9, 0.9, 0.9.
+    assert a["actions_per_episode"] == {"0": 3, "1": 3}
+
+
+def test_report_links_resolve_to_files(fixed_campaign, tmp_path):
+    analysis = Analyze(fixed_campaign)
+    out = tmp_path / "report"
+    index = WriteReport([analysis, analysis], ["a", "b"], [fixed_campaign, fixed_campaign], out)
+    page = index.read_text()
+    links = re.findall(r"(?:href|src)='([^']+)'", page)
+    assert any(link.endswith("error.json") for link in links)
+    assert sum(link.endswith(".png") for link in links) == 4
+    for link in links:
+        assert (out / link).exists(), link
+    assert "RuntimeError: boom" in page
+
+
+def test_campaign_and_analyze_refuse_bad_requests(tmp_path, capsys, fixed_campaign):
+    assert main(["campaign", "--seeds", "5:2", "--out", str(tmp_path / "x")]) == 2
+    assert "--seeds must be A:B" in capsys.readouterr().err
+    assert main(["campaign", "--episodes", "9", "--seeds", "0:3", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "does not fit" in capsys.readouterr().err
+    assert main(["campaign", "--scenario", "small", "--episodes", "3", "--policy", "other",
+                 "--out", str(fixed_campaign)]) == 2
+    assert "campaign with other arguments" in capsys.readouterr().err
+    assert main(["analyze", str(tmp_path)]) == 2
+    assert "not a campaign folder" in capsys.readouterr().err
+
+
+def test_ray_campaign_on_local_ray(tmp_path):
+    pytest.importorskip("ray")
+    results = RunCampaign(scenario="small", seeds=[0, 1], policy=None, workers=None,
+                          out=tmp_path / "ray", overrides=TINY, record_replay=False,
+                          ray_address="local", progress=False)
+    assert [r.status for r in results] == ["done", "done"]
