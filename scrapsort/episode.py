@@ -1,6 +1,7 @@
 """Runs one sort episode headless and writes its run folder.
 
 The run folder holds ``episode.jsonl`` (one record per action, flushed as it goes),
+``snapshots/action_NNN.png`` (the camera image at each decision, detections and action drawn),
 ``summary.json`` and ``replay.html`` (the Meshcat recording, viewable offline). The summary and
 replay are written atomically at the end, so a folder with a summary is a finished episode.
 """
@@ -9,6 +10,7 @@ import dataclasses
 import json
 import os
 import pathlib
+import shutil
 import sys
 import time
 
@@ -23,6 +25,7 @@ from diagrams.sorting import (
 from planning.actions import ActionRecord, Outcome
 from planning.judge import HELD, OUT, TRAY, PiecePositions
 from planning.planner import Mode
+from scrapsort.annotations import ActionAnnotator
 from scrapsort.errors import UserInputError
 from scrapsort.scenario import Scenario
 
@@ -94,6 +97,7 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("replay.html", "episode.jsonl"):
         (out_dir / stale).unlink(missing_ok=True)
+    shutil.rmtree(out_dir / "snapshots", ignore_errors=True)
 
     simulator = Simulator(setup.diagram)
     context = simulator.get_mutable_context()
@@ -105,6 +109,8 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
                          if system.get_name().startswith("meshcat_visualizer")]
         visualizer.StartRecording(set_transforms_while_recording=False)
 
+    annotator = ActionAnnotator(setup, scenario, out_dir, meshcat, visualizer)
+    simulator.set_monitor(annotator)
     wall_start = time.perf_counter()
     simulator.Initialize()
     written = 0
@@ -115,7 +121,11 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
             simulator.AdvanceTo(target)
             state = setup.planner.GetPlannerState(planner_context)
             for record in state.records[written:]:
-                journal.write(json.dumps(dataclasses.asdict(record)) + "\n")
+                entry = dataclasses.asdict(record)
+                entry["snapshot"] = annotator.snapshots.get(record.index)
+                if visualizer is not None:
+                    annotator.ActionEnded(record.index, record.end_time)
+                journal.write(json.dumps(entry) + "\n")
                 journal.flush()
                 _Progress(_DescribeRecord(record), show_progress)
             written = len(state.records)

@@ -1,8 +1,11 @@
 """Short sort episodes end to end: pieces end in their bins, the run folder is complete, and the
 same seed gives the same episode."""
 
+import base64
 import json
+import re
 
+import cv2
 import pytest
 
 from scrapsort.episode import RunEpisode
@@ -49,6 +52,25 @@ def test_run_folder_holds_journal_summary_and_replay(short_episode):
     # The recording's animation is embedded in the page (meshcat's "animation" command).
     assert "animation" in html
     assert len(html) > 100_000
+
+
+def _ReplayCommands(html: str) -> list[bytes]:
+    """The msgpack commands that meshcat's StaticHtml embeds as base64 data URLs."""
+    return [base64.b64decode(blob) for blob in re.findall(r"base64,([A-Za-z0-9+/=]+)\"", html)]
+
+
+def test_each_action_has_a_snapshot_and_a_replay_marker(short_episode):
+    out, summary = short_episode
+    records = [json.loads(line) for line in (out / "episode.jsonl").read_text().splitlines()]
+    commands = _ReplayCommands((out / "replay.html").read_text())
+    (animation,) = [c for c in commands if b"set_animation" in c]
+    for record in records:
+        snapshot = out / record["snapshot"]
+        image = cv2.imread(str(snapshot))
+        assert image is not None and image.shape == (480, 640, 3)
+        marker = f"/actions/action_{record['index']:03d}".encode()
+        assert any(marker in c and b"set_object" in c for c in commands)
+        assert marker in animation  # Shown while the action runs, hidden otherwise.
 
 
 def test_same_seed_same_episode(tmp_path):
