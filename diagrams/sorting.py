@@ -20,6 +20,7 @@ from diagrams.station import (
     SetStationInitialState,
     StationLayoutFromScenario,
 )
+from models.robot import TCP_FRAME_NAME
 from models.scrap.generator import GenerateScrapPieces, ScrapPiece
 from perception.camera_geometry import CameraModel
 from perception.ground_truth import GroundTruthDetector
@@ -28,6 +29,7 @@ from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.planner import Planner
 from planning.policies.base import Policy, WorkspaceBounds
 from planning.policies.oracle import OraclePolicy
+from planning.policies.scripted import ScriptedPolicy
 from planning.policy_system import PolicySystem
 from planning.primitives import PrimitiveGeometry
 from scrapsort.errors import UserInputError
@@ -57,7 +59,9 @@ def MakePolicy(scenario: Scenario) -> Policy:
     name = scenario.episode.policy
     if name == "oracle":
         return OraclePolicy(scenario.oracle, scenario.motion)
-    raise UserInputError(f"unknown policy '{name}' (available: oracle)")
+    if name == "scripted":
+        return ScriptedPolicy(scenario.episode.script)
+    raise UserInputError(f"unknown policy '{name}' (available: oracle, scripted)")
 
 
 def GenerateScenarioPieces(scenario: Scenario,
@@ -137,11 +141,12 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     fingers = [plant.GetBodyByName(name, gripper) for name in ("left_finger", "right_finger")]
     finger_geometries = {geometry for finger in fingers
                          for geometry in plant.GetCollisionGeometriesForBody(finger)}
-    piece_geometries = {
-        geometry for piece in tracked
+    piece_geometry_bodies = {
+        geometry: piece.body_index for piece in tracked
         for geometry in plant.GetCollisionGeometriesForBody(
             plant.get_body(BodyIndex(piece.body_index)))
     }
+    tcp_frame = plant.GetFrameByName(TCP_FRAME_NAME, gripper)
     brush = plant.GetBodyByName("brush")
     geometry = PrimitiveGeometry(
         floor_height=layout.tray_floor_height,
@@ -153,8 +158,11 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     planner = builder.AddNamedSystem(
         "planner",
         Planner(pieces=tracked, finger_bodies={int(finger.index()) for finger in fingers},
-                finger_geometries=finger_geometries, piece_geometries=piece_geometries,
+                finger_geometries=finger_geometries,
+                piece_geometry_bodies=piece_geometry_bodies,
                 brush_body_index=int(brush.index()),
+                tcp_body_index=int(tcp_frame.body().index()),
+                X_BT=tcp_frame.GetFixedPoseInBodyFrame(),
                 regions=WorkspaceRegionsFromScenario(scenario), geometry=geometry,
                 episode=scenario.episode, initial_settle_time=scenario.pile.settle_time),
     )

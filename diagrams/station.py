@@ -7,6 +7,7 @@ overhead RGB-D camera rendered headless with RenderEngineVtk. It exports ports n
 """
 
 import dataclasses
+import json
 
 import numpy as np
 from pydrake.geometry import (
@@ -220,6 +221,22 @@ def FilterRigidPieceHullPairs(plant: MultibodyPlant, scene_graph: SceneGraph,
         )
 
 
+def PlacedPose(piece: ScrapPiece, placement: list[float],
+               floor_height: float) -> RigidTransform:
+    """The piece lying flat (shortest body axis up), longest axis along the placement's yaw,
+    just above the floor at (x, y)."""
+    extents = json.loads(piece.sdf_path.with_suffix(".json").read_text())["extents"]
+    order = np.argsort(extents)  # Shortest, middle, longest body axes.
+    R_WB = np.zeros((3, 3))
+    R_WB[:, order[2]] = [1.0, 0.0, 0.0]
+    R_WB[:, order[1]] = [0.0, 1.0, 0.0]
+    R_WB[:, order[0]] = np.cross(R_WB[:, order[2]], R_WB[:, order[1]]) * np.sign(
+        np.linalg.det(np.eye(3)[:, [order[2], order[1], order[0]]]))
+    x, y, yaw = placement
+    rotation = RotationMatrix.MakeZRotation(yaw) @ RotationMatrix(R_WB)
+    return RigidTransform(rotation, [x, y, floor_height + extents[order[0]] / 2 + 0.002])
+
+
 def SampleDropPoses(scenario: Scenario, pieces: list[ScrapPiece],
                     layout: StationLayout) -> list[RigidTransform]:
     """Drop poses for the pieces: random, non-overlapping bounding spheres above the tray.
@@ -230,6 +247,9 @@ def SampleDropPoses(scenario: Scenario, pieces: list[ScrapPiece],
     rng = np.random.default_rng([scenario.random_seed, 2])
     pile = scenario.pile
     tray = scenario.tray
+    if pile.kind == "placed":
+        return [PlacedPose(piece, placement, layout.tray_floor_height)
+                for piece, placement in zip(pieces, pile.placements, strict=True)]
     if pile.kind == "pile":
         radius = pile.radius
         center = np.array(pile.center)

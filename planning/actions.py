@@ -49,6 +49,7 @@ class Outcome(enum.Enum):
     PUSHED_OUT = "pushed_out"  # Pieces left the workspace during the action.
     NO_EFFECT = "no_effect"  # A push that moved no piece.
     UNREACHABLE = "unreachable"  # Differential IK could not follow the motion.
+    TIMEOUT = "timeout"  # The episode's time budget ran out during the action.
 
 
 # The fixed taxonomy of failure causes (ActionRecord.failure_cause), in report order.
@@ -89,3 +90,14 @@ class ActionRecord:
     # within CLUTTER_RADIUS of the action point (x, y).
     pieces_in_tray_before: int = 0
     pieces_near_action: int = 0
+    # Finger contact force on the held pieces at the top of the lift, N (grasps).
+    finger_force_at_lift: float | None = None
+    # Largest displacement of a held piece relative to the fingers between the top of the lift
+    # and the release, m (grasps): slip in transport.
+    slip_during_transport: float | None = None
+    # Largest finger contact force on pieces that were not lifted (neighbours), N.
+    neighbour_contact_force: float = 0.0
+    # Pieces moved by the action that were neither carried nor put into a bin.
+    pieces_disturbed: list[str] = dataclasses.field(default_factory=list)
+    # Largest distance between the commanded and the actual tcp position, m.
+    tracking_error: float = 0.0

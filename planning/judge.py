@@ -75,26 +75,36 @@ def MaximumPieceSpeed(body_velocities, pieces: list[TrackedPiece]) -> float:
     )
 
 
-def FingerContactForce(contact_results: ContactResults, finger_geometries: set,
-                       piece_geometries: set, finger_bodies: set[int],
-                       piece_bodies: set[int]) -> float:
-    """The largest contact force between a finger and a piece, N.
+def FingerContactForces(contact_results: ContactResults, finger_geometries: set,
+                        piece_geometry_bodies: dict, finger_bodies: set[int],
+                        piece_bodies: set[int]) -> dict[int, float]:
+    """The largest finger contact force on each touched piece body, N.
 
     Hydroelastic patches are matched by geometry id; point contacts (the fallback) by body.
     """
-    largest = 0.0
+    forces: dict[int, float] = {}
+
+    def Add(body: int, force: float) -> None:
+        forces[body] = max(forces.get(body, 0.0), force)
+
     for i in range(contact_results.num_hydroelastic_contacts()):
         info = contact_results.hydroelastic_contact_info(i)
         surface = info.contact_surface()
         ids = {surface.id_M(), surface.id_N()}
-        if ids & finger_geometries and ids & piece_geometries:
-            largest = max(largest, float(np.linalg.norm(info.F_Ac_W().translational())))
+        if ids & finger_geometries:
+            for geometry in ids:
+                if geometry in piece_geometry_bodies:
+                    Add(piece_geometry_bodies[geometry],
+                        float(np.linalg.norm(info.F_Ac_W().translational())))
     for i in range(contact_results.num_point_pair_contacts()):
         info = contact_results.point_pair_contact_info(i)
         a, b = int(info.bodyA_index()), int(info.bodyB_index())
-        if (a in finger_bodies and b in piece_bodies) or (b in finger_bodies and a in piece_bodies):
-            largest = max(largest, float(np.linalg.norm(info.contact_force())))
-    return largest
+        force = float(np.linalg.norm(info.contact_force()))
+        if a in finger_bodies and b in piece_bodies:
+            Add(b, force)
+        elif b in finger_bodies and a in piece_bodies:
+            Add(a, force)
+    return forces
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,8 +119,30 @@ class Judgement:
 def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_before: list[str],
                 locations_after: list[str], positions_before: np.ndarray,
                 positions_after: np.ndarray, held_after_lift: list[str],
-                approach_contact_force: float, collision_force: float) -> Judgement:
-    """Classifies one action's outcome from the pieces' locations before and after it."""
+                approach_contact_force: float, collision_force: float,
+                tracking_error: float = 0.0, unreachable_error: float = np.inf,
+                timed_out: bool = False) -> Judgement:
+    """Classifies one action's outcome from the pieces' locations before and after it.
+
+    An action cut short by the episode's time budget is a timeout; one during which the tcp
+    strayed more than ``unreachable_error`` from its commanded pose and that achieved nothing
+    is unreachable (differential IK could not follow the motion).
+    """
+    judgement = _JudgeAction(action_type, pieces, locations_before, locations_after,
+                             positions_before, positions_after, held_after_lift,
+                             approach_contact_force, collision_force)
+    if timed_out:
+        return dataclasses.replace(judgement, outcome=Outcome.TIMEOUT, failure_cause="timeout")
+    failed = judgement.outcome in (Outcome.MISSED, Outcome.COLLISION, Outcome.NO_EFFECT)
+    if tracking_error > unreachable_error and failed:
+        return dataclasses.replace(judgement, outcome=Outcome.UNREACHABLE,
+                                   failure_cause="unreachable")
+    return judgement
+
+
+def _JudgeAction(action_type, pieces, locations_before, locations_after, positions_before,
+                 positions_after, held_after_lift, approach_contact_force,
+                 collision_force) -> Judgement:
     moved = [piece.name for piece, before, after in
              zip(pieces, positions_before, positions_after, strict=True)
              if np.linalg.norm(after - before) > MOVED_DISTANCE]

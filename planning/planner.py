@@ -19,7 +19,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from planning.actions import CLUTTER_RADIUS, Action, ActionRecord, GraspAction, Outcome
 from planning.judge import (
     TRAY,
-    FingerContactForce,
+    FingerContactForces,
     JudgeAction,
     MaximumPieceSpeed,
     PiecePositions,
@@ -36,6 +36,9 @@ from scrapsort.scenario import EpisodeConfig
 COLLISION_FORCE = 2.0
 # Shortest wait after an action before judging it, s.
 MINIMUM_SETTLE_WAIT = 0.2
+# A tcp farther than this from its commanded position during an action that achieved nothing
+# means differential IK could not follow the motion (out of reach, joint limits), m.
+UNREACHABLE_TRACKING_ERROR = 0.03
 
 
 class Mode(enum.Enum):
@@ -62,6 +65,13 @@ class PlannerState:
     width_at_close: float | None = None
     width_after_lift: float | None = None
     held_after_lift: tuple[str, ...] = ()
+    # Finger contact force at the top of the lift, and the held pieces' poses in the finger
+    # frame then; the largest slip since; finger forces by piece body; tcp tracking error.
+    force_at_lift: float | None = None
+    X_FPieces_lift: tuple[tuple[str, RigidTransform], ...] = ()
+    slip: float | None = None
+    forces_by_body: tuple[tuple[int, float], ...] = ()
+    tracking_error: float = 0.0
     last_grasp_failed: bool = False
     records: tuple[ActionRecord, ...] = ()
     done_reason: str | None = None
@@ -81,7 +91,8 @@ class Planner(LeafSystem):
     """
 
     def __init__(self, *, pieces: list[TrackedPiece], finger_bodies: set[int],
-                 finger_geometries: set, piece_geometries: set, brush_body_index: int,
+                 finger_geometries: set, piece_geometry_bodies: dict, brush_body_index: int,
+                 tcp_body_index: int, X_BT: RigidTransform,
                  regions: WorkspaceRegions, geometry: PrimitiveGeometry, episode: EpisodeConfig,
                  initial_settle_time: float):
         super().__init__()
@@ -89,7 +100,10 @@ class Planner(LeafSystem):
         self._piece_bodies = {piece.body_index for piece in pieces}
         self._finger_bodies = set(finger_bodies)
         self._finger_geometries = set(finger_geometries)
-        self._piece_geometries = set(piece_geometries)
+        self._piece_geometry_bodies = dict(piece_geometry_bodies)
+        self._tcp_body_index = tcp_body_index
+        self._X_BT = X_BT
+        self._left_finger_index = min(finger_bodies)
         self._brush_body_index = brush_body_index
         self._regions = regions
         self._geometry = geometry
@@ -167,9 +181,19 @@ class Planner(LeafSystem):
         time = context.get_time()
         plan = state.plan
         contacts = self._contact_results.Eval(context)
-        force = FingerContactForce(contacts, self._finger_geometries, self._piece_geometries,
-                                   self._finger_bodies, self._piece_bodies)
-        updates = {"peak_force": max(state.peak_force, force)}
+        forces = FingerContactForces(contacts, self._finger_geometries,
+                                     self._piece_geometry_bodies, self._finger_bodies,
+                                     self._piece_bodies)
+        force = max(forces.values(), default=0.0)
+        by_body = dict(state.forces_by_body)
+        for body, value in forces.items():
+            by_body[body] = max(by_body.get(body, 0.0), value)
+        poses = self._body_poses.Eval(context)
+        X_WT = poses[self._tcp_body_index].multiply(self._X_BT)
+        error = float(np.linalg.norm(X_WT.translation() - plan.PoseAt(time).translation()))
+        updates = {"peak_force": max(state.peak_force, force),
+                   "forces_by_body": tuple(sorted(by_body.items())),
+                   "tracking_error": max(state.tracking_error, error)}
         close = plan.phases.get("close")
         if close is not None and time < close[0]:
             updates["approach_force"] = max(state.approach_force, force)
@@ -177,13 +201,33 @@ class Planner(LeafSystem):
         if close is not None and time >= close[1] and state.width_at_close is None:
             updates["width_at_close"] = width
         lift = plan.phases.get("lift")
+        X_WF = poses[self._left_finger_index]
         if lift is not None and time >= lift[1] and state.width_after_lift is None:
             updates["width_after_lift"] = width
-            positions = PiecePositions(self._body_poses.Eval(context), self._pieces)
-            updates["held_after_lift"] = tuple(
-                piece.name for piece, p in zip(self._pieces, positions, strict=True)
-                if p[2] > self._regions.held_height
-            )
+            updates["force_at_lift"] = force
+            positions = PiecePositions(poses, self._pieces)
+            held = tuple(piece.name for piece, p in zip(self._pieces, positions, strict=True)
+                         if p[2] > self._regions.held_height)
+            updates["held_after_lift"] = held
+            updates["X_FPieces_lift"] = tuple(
+                (piece.name, X_WF.InvertAndCompose(poses[piece.body_index]))
+                for piece in self._pieces if piece.name in held)
+        release = plan.phases.get("release")
+        if state.X_FPieces_lift and release is not None and time <= release[0]:
+            slip = state.slip or 0.0
+            for piece in self._pieces:
+                for name, X_FP_lift in state.X_FPieces_lift:
+                    if name == piece.name:
+                        X_FP = X_WF.InvertAndCompose(poses[piece.body_index])
+                        slip = max(slip, float(np.linalg.norm(
+                            X_FP.translation() - X_FP_lift.translation())))
+            updates["slip"] = slip
+        if time >= self._episode.max_sim_time:
+            state = dataclasses.replace(state, **updates)
+            positions = PiecePositions(poses, self._pieces)
+            state = self._RecordOutcome(state, time, positions, self._Locations(positions),
+                                        timed_out=True)
+            return dataclasses.replace(state, mode=Mode.DONE, done_reason="time_budget")
         if time >= plan.end_time:
             updates.update(
                 mode=Mode.SETTLING, mode_start_time=time, minimum_wait=MINIMUM_SETTLE_WAIT,
@@ -221,11 +265,12 @@ class Planner(LeafSystem):
             state, mode=Mode.EXECUTING, mode_start_time=time, plan=plan, action=action,
             action_start_time=time, locations_before=locations, positions_before=positions,
             peak_force=0.0, approach_force=0.0, width_at_close=None, width_after_lift=None,
-            held_after_lift=(),
+            held_after_lift=(), force_at_lift=None, X_FPieces_lift=(), slip=None,
+            forces_by_body=(), tracking_error=0.0,
         )
 
     def _RecordOutcome(self, state: PlannerState, time: float, positions: np.ndarray,
-                       locations: tuple[str, ...]) -> PlannerState:
+                       locations: tuple[str, ...], timed_out: bool = False) -> PlannerState:
         action = state.action
         action_type = "grasp" if isinstance(action, GraspAction) else "push"
         judgement = JudgeAction(
@@ -234,7 +279,14 @@ class Planner(LeafSystem):
             positions_before=state.positions_before, positions_after=positions,
             held_after_lift=list(state.held_after_lift),
             approach_contact_force=state.approach_force, collision_force=COLLISION_FORCE,
+            tracking_error=state.tracking_error, unreachable_error=UNREACHABLE_TRACKING_ERROR,
+            timed_out=timed_out,
         )
+        held = set(state.held_after_lift)
+        forces = dict(state.forces_by_body)
+        neighbour_force = max((forces.get(piece.body_index, 0.0) for piece in self._pieces
+                               if piece.name not in held), default=0.0)
+        carried = held | set(judgement.pieces_into_bins)
         record = ActionRecord(
             index=state.action_index,
             start_time=round(state.action_start_time, 4),
@@ -251,6 +303,11 @@ class Planner(LeafSystem):
             pieces_into_bins=judgement.pieces_into_bins,
             pieces_out_of_workspace=judgement.pieces_out_of_workspace,
             **_Clutter(action, state.positions_before, state.locations_before),
+            finger_force_at_lift=_Rounded(state.force_at_lift, 3),
+            slip_during_transport=_Rounded(state.slip),
+            neighbour_contact_force=round(neighbour_force, 3),
+            pieces_disturbed=[name for name in judgement.pieces_moved if name not in carried],
+            tracking_error=round(state.tracking_error, 5),
         )
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":
@@ -268,8 +325,8 @@ def _Clutter(action: Action, positions: np.ndarray, locations) -> dict[str, int]
     return {"pieces_in_tray_before": len(in_tray), "pieces_near_action": len(near)}
 
 
-def _Rounded(value: float | None) -> float | None:
-    return None if value is None else round(float(value), 5)
+def _Rounded(value: float | None, digits: int = 5) -> float | None:
+    return None if value is None else round(float(value), digits)
 
 
 def _ActionParameters(action: Action) -> dict:

@@ -132,7 +132,9 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
             if state.mode == Mode.DONE:
                 end_reason = state.done_reason
                 break
-            if context.get_time() >= scenario.episode.max_sim_time:
+            # The planner ends the episode at its time budget (recording a cut-short action as
+            # a timeout); this is only a backstop.
+            if context.get_time() >= scenario.episode.max_sim_time + PROGRESS_INTERVAL:
                 end_reason = "time_budget"
                 break
     wall_time = time.perf_counter() - wall_start

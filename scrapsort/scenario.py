@@ -113,8 +113,11 @@ class GripperConfig:
 
 @dataclasses.dataclass
 class PileConfig:
-    # How the pieces start: "pile" (dropped in a heap) or "scattered" (dropped spread out).
+    # How the pieces start: "pile" (dropped in a heap), "scattered" (dropped spread out) or
+    # "placed" (lying flat at ``placements``, for scripted scenes).
     kind: str = "pile"
+    # For "placed": one (x, y, yaw) per piece, m and rad; the piece's longest axis along yaw.
+    placements: list[list[float]] = dataclasses.field(default_factory=list)
     # Centre (x, y) of the drop region in the world frame, m.
     center: list[float] = dataclasses.field(default_factory=lambda: [0.45, 0.0])
     # Radius of the drop region, m (a pile uses a small one, a scatter the tray).
@@ -160,9 +163,24 @@ class OracleConfig:
 
 
 @dataclasses.dataclass
+class ScriptedAction:
+    # "grasp" or "push".
+    type: str = "grasp"
+    # Action point (world frame, m) and direction (rad), as GraspAction / PushAction.
+    x: float = 0.45
+    y: float = 0.0
+    theta: float = 0.0
+    # Grasps: the bin the piece is carried to.
+    target_bin: str = "Cu"
+
+
+@dataclasses.dataclass
 class EpisodeConfig:
-    # Policy: "oracle" (ground-truth label image); later issues add "gn" and "heuristic".
+    # Policy: "oracle" (ground-truth label image) or "scripted" (the actions of ``script``, in
+    # order, for scenes built to cause one outcome); later issues add "gn" and "heuristic".
     policy: str = "oracle"
+    # The actions of the "scripted" policy.
+    script: list[ScriptedAction] = dataclasses.field(default_factory=list)
     # The episode stops after this many actions or this much simulated time, s.
     max_actions: int = 60
     max_sim_time: float = 600.0
@@ -310,8 +328,17 @@ def ValidateScenario(scenario: Scenario) -> None:
             f"num_pieces: {scenario.num_pieces} is impossible, the tray holds 0 to "
             f"{maximum_pieces} pieces"
         )
-    if scenario.pile.kind not in ("pile", "scattered"):
-        raise UserInputError(f"pile.kind: '{scenario.pile.kind}' is not 'pile' or 'scattered'")
+    if scenario.pile.kind not in ("pile", "scattered", "placed"):
+        raise UserInputError(
+            f"pile.kind: '{scenario.pile.kind}' is not 'pile', 'scattered' or 'placed'")
+    if scenario.pile.kind == "placed" and (
+            len(scenario.pile.placements) != scenario.num_pieces
+            or any(len(placement) != 3 for placement in scenario.pile.placements)):
+        raise UserInputError("pile.placements needs one [x, y, yaw] per piece for kind 'placed'")
+    for action in scenario.episode.script:
+        if action.type not in ("grasp", "push"):
+            raise UserInputError(f"episode.script: action type '{action.type}' is not 'grasp' "
+                                 "or 'push'")
     if scenario.episode.max_actions < 1:
         raise UserInputError("episode.max_actions must be at least 1")
     if not 20.0 <= scenario.gripper.grip_force <= 235.0:

@@ -1,0 +1,71 @@
+"""Each failure cause of the taxonomy, produced by a scripted scene built to cause it."""
+
+import copy
+import json
+import math
+
+import pytest
+import yaml
+
+from planning.actions import FAILURE_CAUSES, Outcome
+from scrapsort.episode import RunEpisode
+from scrapsort.scenario import LoadScenario
+
+# One copper piece lying flat in the middle of the tray, and a scripted policy.
+BASE = {
+    "num_pieces": 1,
+    "scrap": {"class_fractions": {"Cu": 1.0}, "longest_dimension_range": [0.045, 0.05]},
+    "pile": {"kind": "placed", "placements": [[0.45, 0.0, 0.0]], "settle_time": 0.5},
+    "episode": {"policy": "scripted", "max_actions": 1},
+}
+
+
+def _Grasp(x, y, theta, target_bin="Cu"):
+    return {"type": "grasp", "x": x, "y": y, "theta": theta, "target_bin": target_bin}
+
+
+SCENES = {
+    # Closing on an empty patch of the tray.
+    "missed": {"episode": {"script": [_Grasp(0.55, 0.1, 0.0)]}},
+    # The left pad comes down right on top of a piece lying across its path.
+    "collision": {"pile": {"placements": [[0.45, 0.0, math.pi / 2]]},
+                  "episode": {"script": [_Grasp(0.4925, 0.0, 0.0)]}},
+    # A copper piece carried to the CuAl bin (a misclassification).
+    "wrong_bin": {"episode": {"script": [_Grasp(0.45, 0.0, math.pi / 2, "CuAl")]}},
+    # Two pieces side by side, squeezed together.
+    "multi_pick": {"num_pieces": 2,
+                   "pile": {"placements": [[0.45, -0.008, 0.0], [0.45, 0.008, 0.0]]},
+                   "episode": {"script": [_Grasp(0.45, 0.0, math.pi / 2)]}},
+    # A grasp far beyond the UR5's 0.85 m reach.
+    "unreachable": {"episode": {"script": [_Grasp(1.3, 0.0, 0.0)]}},
+    # The episode's time budget ends in the middle of a grasp.
+    "timeout": {"episode": {"max_sim_time": 3.0, "script": [_Grasp(0.45, 0.0, math.pi / 2)]}},
+}
+
+
+def _Merged(changes: dict) -> dict:
+    merged = copy.deepcopy(BASE)
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    return merged
+
+
+@pytest.mark.parametrize("cause", sorted(SCENES))
+def test_scripted_scene_causes_its_failure(cause, tmp_path):
+    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(_Merged(SCENES[cause])))
+    RunEpisode(scenario, tmp_path / cause, record_replay=False, show_progress=False)
+    records = [json.loads(line) for line in
+               (tmp_path / cause / "episode.jsonl").read_text().splitlines()]
+    assert len(records) == 1
+    (record,) = records
+    assert record["failure_cause"] == cause
+    assert record["failure_cause"] in FAILURE_CAUSES
+    assert Outcome(record["outcome"])  # One of the judge's outcomes.
+    if cause == "unreachable":
+        assert record["tracking_error"] > 0.03
+    if cause in ("wrong_bin", "multi_pick"):
+        assert record["finger_force_at_lift"] > 1.0
+        assert record["slip_during_transport"] < 0.01
