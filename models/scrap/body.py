@@ -74,6 +74,9 @@ def FitScale(design: PieceDesign, longest_dimension: float) -> float:
     """
     scale = longest_dimension
     previous: tuple[float, float] | None = None
+    # Scales known to give a piece too short / too long; the step stays between them, so the
+    # search cannot oscillate where the extent is not smooth in the scale (a bend's corner).
+    too_short, too_long = 0.0, np.inf
     for _ in range(MAX_FIT_ITERATIONS):
         try:
             _, _, extents = _Measure(BuildPieceParts(design, scale))
@@ -86,6 +89,10 @@ def FitScale(design: PieceDesign, longest_dimension: float) -> float:
         error = longest - longest_dimension
         if abs(error) <= SIZE_TOLERANCE * longest_dimension:
             return scale
+        if error < 0.0:
+            too_short = max(too_short, scale)
+        else:
+            too_long = min(too_long, scale)
         slope = None
         if previous is not None and previous[0] != scale:
             slope = (longest - previous[1]) / (scale - previous[0])
@@ -95,7 +102,10 @@ def FitScale(design: PieceDesign, longest_dimension: float) -> float:
         else:
             next_scale = scale * longest_dimension / longest
         # Never shrink by more than a factor of 3 per step (keeps the scale positive).
-        scale = max(next_scale, scale / 3.0)
+        next_scale = max(next_scale, scale / 3.0)
+        if np.isfinite(too_long) and not too_short < next_scale < too_long:
+            next_scale = 0.5 * (max(too_short, too_long / 3.0) + too_long)
+        scale = next_scale
     raise ValueError(
         f"cannot build a {design.piece_class} piece with longest dimension "
         f"{1000 * longest_dimension:.1f} mm (closest {1000 * longest:.1f} mm); "

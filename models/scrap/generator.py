@@ -34,7 +34,7 @@ from models.scrap.writers import (
 )
 
 # Bump whenever a change alters generated files, so stale cache folders are not reused.
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"
 # Environment variable naming the cache root.
 CACHE_ENVIRONMENT_VARIABLE = "SCRAPSORT_CACHE"
 MANIFEST_FILE_NAME = "manifest.json"
