@@ -27,6 +27,7 @@ from pydrake.geometry import (
     SceneGraph,
 )
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
@@ -45,6 +46,9 @@ from scrapsort.scenario import Scenario
 
 BRUSH_URL = PackageUrl("brush/brush.sdf")
 RENDERER_NAME = "vtk"
+# Contact forces drawn in the replay: those above this, N, as arrows this many N per metre.
+REPLAY_CONTACT_FORCE_THRESHOLD = 2.0
+REPLAY_NEWTONS_PER_METER = 250.0
 UR5_JOINT_NAMES = (
     "shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
     "wrist_1_joint", "wrist_2_joint", "wrist_3_joint",
@@ -365,6 +369,17 @@ def MakeSortingStation(
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
 
     if meshcat is not None:
+        # Contact forces above the threshold (the pads' squeeze, pushes, impacts) are drawn as
+        # arrows and recorded into the replay with the scene.
+        ContactVisualizer.AddToBuilder(
+            builder, plant, meshcat,
+            ContactVisualizerParams(
+                publish_period=1.0 / scenario.episode.replay_fps,
+                force_threshold=REPLAY_CONTACT_FORCE_THRESHOLD,
+                moment_threshold=1e9,  # Forces only; moments of patches would clutter.
+                newtons_per_meter=REPLAY_NEWTONS_PER_METER,
+            ),
+        )
         MeshcatVisualizer.AddToBuilder(
             builder,
             scene_graph.get_query_output_port(),

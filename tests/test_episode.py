@@ -71,6 +71,8 @@ def test_each_action_has_a_snapshot_and_a_replay_marker(short_episode):
         marker = f"/actions/action_{record['index']:03d}".encode()
         assert any(marker in c and b"set_object" in c for c in commands)
         assert marker in animation  # Shown while the action runs, hidden otherwise.
+    # The pads' contact forces are drawn as arrows, animated with the recording.
+    assert b"contact_forces" in animation
 
 
 def test_same_seed_same_episode(tmp_path):
