@@ -41,6 +41,8 @@ MANIFEST_FILE_NAME = "manifest.json"
 # Target sizes are drawn this fraction of the range away from its ends, so the fitted size
 # (within body.SIZE_TOLERANCE) stays inside the range.
 SIZE_MARGIN_FRACTION = 0.01
+# Shapes drawn for one piece before its size is declared impossible.
+MAX_DESIGN_ATTEMPTS = 5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,10 +130,19 @@ def _WritePiece(
     geometry_seed, look_seed = piece_seed.spawn(2)
     geometry_rng = np.random.default_rng(geometry_seed)
     look_rng = np.random.default_rng(look_seed)
-    design = SamplePieceDesign(piece_class, geometry_rng)
     low, high = config.longest_dimension_range
     margin = SIZE_MARGIN_FRACTION * (high - low)
-    body = BuildPieceBody(design, float(geometry_rng.uniform(low + margin, high - margin)))
+    # A drawn shape may not reach the drawn size (a thick, strongly bent coil's longest extent
+    # stops growing with its length); such a draw is replaced by the next one.
+    for attempt in range(MAX_DESIGN_ATTEMPTS):
+        design = SamplePieceDesign(piece_class, geometry_rng)
+        try:
+            body = BuildPieceBody(design,
+                                  float(geometry_rng.uniform(low + margin, high - margin)))
+            break
+        except ValueError:
+            if attempt == MAX_DESIGN_ATTEMPTS - 1:
+                raise
     look = SamplePieceLook(config.appearance, look_rng)
     folder.mkdir()
     visuals = []
