@@ -133,7 +133,8 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
             failed = "<br>".join(
                 f"action {f['index'] + 1} ({e(f['type'])}, t={f['start_time']:.1f} s): "
                 f"{e(f['cause'])}"
-                + (f" <a href='{e(folder)}/{e(f['snapshot'])}'>snapshot</a>"
+                + (f" <a href='{e(folder)}/{e(f['snapshot'])}'><img class=thumb "
+                   f"src='{e(folder)}/{e(f['snapshot'])}' alt='snapshot'></a>"
                    if f.get("snapshot") else "")
                 for f in episode["failed_actions"]) or "none"
             replay = (f"<a href='{e(folder)}/replay.html'>replay</a>"
@@ -154,7 +155,8 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
 <html><head><meta charset="utf-8"><title>scrapsort campaign report</title>
 <style>body{{font-family:sans-serif;margin:2em;max-width:80em}}
 table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:3px 8px;
-text-align:left;vertical-align:top}}img{{max-width:48%;margin:4px}}.bad{{color:#a00}}</style>
+text-align:left;vertical-align:top}}img{{max-width:48%;margin:4px}}.bad{{color:#a00}}
+img.thumb{{width:160px;display:block}}</style>
 </head><body><h1>Campaign report</h1>
 <p>{e(", ".join(f"{label}: {a['scenario']}, policy {a['policy']}, "
                 f"{a['episodes_done']}/{a['episodes_planned']} episodes"

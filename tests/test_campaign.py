@@ -8,6 +8,8 @@ import subprocess
 import sys
 import time
 
+import cv2
+import numpy as np
 import pytest
 
 from scrapsort.analysis import Analyze
@@ -110,10 +112,14 @@ def fixed_campaign(tmp_path):
         **base, "pieces_total": 2, "pieces_sorted_correctly": 1, "pieces_in_wrong_bin": 1,
         "actions": 3, "grasps": 3, "bin_contents": {"Cu": {"Cu": 1, "CuAl": 1}},
         "pieces_per_class": {"Cu": 1, "CuAl": 1}}, [
-        _Record(0, "grasp", "missed", "missed", confidence=0.3, force=0.0, near=3),
+        {**_Record(0, "grasp", "missed", "missed", confidence=0.3, force=0.0, near=3),
+         "snapshot": "snapshots/action_000.png"},
         _Record(1, "grasp", "wrong_bin", "wrong_bin", confidence=0.9, near=0),
         _Record(2, "grasp", "sorted_correctly", confidence=0.9, near=1),
     ])
+    snapshots = out / "episodes" / "seed_000001" / "snapshots"
+    snapshots.mkdir()
+    cv2.imwrite(str(snapshots / "action_000.png"), np.zeros((4, 4, 3), np.uint8))
     (out / "episodes" / "seed_000002").mkdir()
     (out / "episodes" / "seed_000002" / "error.json").write_text(
         json.dumps({"seed": 2, "error": "RuntimeError: boom", "traceback": ""}))
@@ -147,6 +153,7 @@ def test_report_links_resolve_to_files(fixed_campaign, tmp_path):
     page = index.read_text()
     links = re.findall(r"(?:href|src)='([^']+)'", page)
     assert any(link.endswith("error.json") for link in links)
+    assert any(link.endswith("snapshots/action_000.png") for link in links)
     assert sum(link.endswith(".png") for link in links) == 4
     for link in links:
         assert (out / link).exists(), link
