@@ -15,7 +15,7 @@ import pytest
 from scrapsort.analysis import Analyze
 from scrapsort.campaign import EpisodeTask, RunCampaign, RunEpisodeTask, _RunOnPool
 from scrapsort.cli import main
-from scrapsort.report import WriteReport
+from scrapsort.report import PLOTS, WriteReport
 
 TINY = "{num_pieces: 1, episode: {max_actions: 1}}"
 
@@ -154,7 +154,7 @@ def test_report_links_resolve_to_files(fixed_campaign, tmp_path):
     links = re.findall(r"(?:href|src)='([^']+)'", page)
     assert any(link.endswith("error.json") for link in links)
     assert any(link.endswith("snapshots/action_000.png") for link in links)
-    assert sum(link.endswith(".png") for link in links) == 4
+    assert sum(link in PLOTS.values() for link in links) == 4
     for link in links:
         assert (out / link).exists(), link
     assert "RuntimeError: boom" in page
