@@ -103,6 +103,27 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
     for low, high in CLUTTER_BINS:
         chosen = [r for r in grasps if low <= r.get("pieces_near_action", 0) < high]
         by_clutter[f"{low}-{high - 1}" if high < 1000 else f">={low}"] = _GraspStats(chosen)
+    def CausesBy(key) -> dict[str, dict[str, int]]:
+        table: dict[str, dict[str, int]] = {}
+        for record in grasps:
+            group = table.setdefault(key(record), {cause: 0 for cause in FAILURE_CAUSES})
+            if record.get("failure_cause"):
+                group[record["failure_cause"]] = group.get(record["failure_cause"], 0) + 1
+        return dict(sorted(table.items()))
+
+    def ClutterBin(record) -> str:
+        near = record.get("pieces_near_action", 0)
+        for low, high in CLUTTER_BINS:
+            if low <= near < high:
+                return f"{low}-{high - 1}" if high < 1000 else f">={low}"
+        return "?"
+
+    def ConfidenceBin(record) -> str:
+        for low, high in zip(CONFIDENCE_BINS[:-1], CONFIDENCE_BINS[1:], strict=True):
+            if low <= record["confidence"] < high:
+                return f"{low:.1f}-{min(high, 1.0):.1f}"
+        return "?"
+
     calibration = []
     for low, high in zip(CONFIDENCE_BINS[:-1], CONFIDENCE_BINS[1:], strict=True):
         chosen = [r for r in grasps if low <= r["confidence"] < high]
@@ -129,6 +150,10 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         "recovery_per_class": recovery,
         "grasps_by_target_class": {k: _GraspStats(v) for k, v in sorted(by_class.items())},
         "grasps_by_clutter": by_clutter,
+        "grasp_failure_causes_by_target_class": CausesBy(
+            lambda r: r["parameters"].get("target_bin", "?")),
+        "grasp_failure_causes_by_clutter": CausesBy(ClutterBin),
+        "grasp_failure_causes_by_confidence": CausesBy(ConfidenceBin),
         "confidence_calibration": calibration,
         "peak_finger_forces": [r["peak_finger_contact_force"] for r in grasps],
         "actions_per_episode": {str(e.seed): len(e.records) for e in finished},

@@ -144,6 +144,11 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     high = a["confidence_calibration"][-1]
     assert (high["grasps"], high["successes"]) == (3, 2)  # Confidences 0.9, 0.9, 0.9.
     assert a["actions_per_episode"] == {"0": 3, "1": 3}
+    assert a["grasp_failure_causes_by_target_class"]["Cu"]["missed"] == 1
+    assert a["grasp_failure_causes_by_target_class"]["Cu"]["wrong_bin"] == 1
+    assert a["grasp_failure_causes_by_target_class"]["CuAl"]["missed"] == 0
+    assert a["grasp_failure_causes_by_clutter"]["2-3"]["missed"] == 1  # 3 pieces nearby.
+    assert a["grasp_failure_causes_by_confidence"]["0.2-0.4"]["missed"] == 1
 
 
 def test_report_links_resolve_to_files(fixed_campaign, tmp_path):
