@@ -119,6 +119,23 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
         f"<tr><th>{e(c)}</th>" + "".join(f"<td>{a['failure_causes'].get(c, 0)}</td>"
                                          for a in analyses) + "</tr>"
         for c in analyses[0]["failure_causes"])
+    breakdowns = []
+    for analysis, label in zip(analyses, labels, strict=True):
+        for key, title in (("grasp_failure_causes_by_target_class", "target class"),
+                           ("grasp_failure_causes_by_clutter", "pieces within 5 cm"),
+                           ("grasp_failure_causes_by_confidence", "grasp confidence")):
+            table = analysis.get(key, {})
+            if not table:
+                continue
+            causes_seen = [c for c in analysis["failure_causes"]
+                           if any(group.get(c) for group in table.values())]
+            head = "".join(f"<th>{e(c)}</th>" for c in causes_seen)
+            body = "".join(
+                f"<tr><th>{e(group)}</th>" + "".join(f"<td>{counts.get(c, 0)}</td>"
+                                                     for c in causes_seen) + "</tr>"
+                for group, counts in table.items())
+            breakdowns.append(f"<h3>{e(label)}: grasp failures by {e(title)}</h3><table><tr>"
+                              f"<th>{e(title)}</th>{head}</tr>{body}</table>")
     sections = []
     for analysis, label, campaign_dir in zip(analyses, labels, campaign_dirs, strict=True):
         base = os.path.relpath(campaign_dir, out)
@@ -164,6 +181,7 @@ img.thumb{{width:160px;display:block}}</style>
 <table><tr><th></th>{header}</tr>{rows}</table>
 <h2>Failure causes (actions)</h2><table><tr><th></th>{header}</tr>{causes}</table>
 {images}
+{"".join(breakdowns)}
 {"".join(sections)}
 <p>Precision of figures: grasp success = grasps that put exactly one piece into its own bin
 / grasp attempts; purity = pieces of the bin's class / pieces in the bin; recovery = pieces of

@@ -163,6 +163,7 @@ def test_report_links_resolve_to_files(fixed_campaign, tmp_path):
     for link in links:
         assert (out / link).exists(), link
     assert "RuntimeError: boom" in page
+    assert "grasp failures by target class" in page
 
 
 def test_campaign_and_analyze_refuse_bad_requests(tmp_path, capsys, fixed_campaign):
