@@ -38,6 +38,13 @@ SCENES = {
                    "episode": {"script": [_Grasp(0.45, 0.0, math.pi / 2)]}},
     # A grasp far beyond the UR5's 0.85 m reach.
     "unreachable": {"episode": {"script": [_Grasp(1.3, 0.0, 0.0)]}},
+    # A piece lying across a low rim is swept over it by a brush skimming the floor.
+    "pushed_out_of_workspace": {
+        "tray": {"wall_height": 0.0005},
+        "pile": {"placements": [[0.45, 0.222, 0.0]]},
+        "motion": {"push_length": 0.12, "push_brush_clearance": 0.0},
+        "episode": {"script": [{"type": "push", "x": 0.45, "y": 0.18, "theta": math.pi / 2}]},
+    },
     # The episode's time budget ends in the middle of a grasp.
     "timeout": {"episode": {"max_sim_time": 3.0, "script": [_Grasp(0.45, 0.0, math.pi / 2)]}},
 }
@@ -64,6 +71,8 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
     assert record["failure_cause"] == cause
     assert record["failure_cause"] in FAILURE_CAUSES
     assert Outcome(record["outcome"])  # One of the judge's outcomes.
+    if cause == "pushed_out_of_workspace":
+        assert record["pieces_out_of_workspace"] == ["scrap_000"]
     if cause == "unreachable":
         assert record["tracking_error"] > 0.03
     if cause in ("wrong_bin", "multi_pick"):
