@@ -40,9 +40,23 @@ def _Judge(after: list[str], held=(), approach_force=0.0, action_type="grasp"):
     (["tray", "tray"], ("a",), 0.0, Outcome.DROPPED_IN_TRANSIT),
     (["tray", "tray"], (), 5.0, Outcome.COLLISION),
     (["tray", "tray"], (), 0.0, Outcome.MISSED),
+    (["held", "tray"], ("a",), 0.0, Outcome.STUCK_TO_GRIPPER),
 ])
 def test_grasp_outcomes(after, held, force, outcome):
     assert _Judge(after, held, force).outcome == outcome
+
+
+def test_unreachable_and_timeout():
+    def Judge(**extra):
+        before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
+        return JudgeAction(action_type="grasp", pieces=PIECES,
+                           locations_before=["tray", "tray"], locations_after=["tray", "tray"],
+                           positions_before=before, positions_after=before, held_after_lift=[],
+                           approach_contact_force=0.0, collision_force=2.0, **extra)
+
+    assert Judge(tracking_error=0.1, unreachable_error=0.03).failure_cause == "unreachable"
+    assert Judge(tracking_error=0.01, unreachable_error=0.03).failure_cause == "missed"
+    assert Judge(timed_out=True).outcome == Outcome.TIMEOUT
 
 
 def test_push_outcomes_and_locations():
