@@ -68,7 +68,7 @@ class PlannerState:
     # Finger contact force at the top of the lift, and the held pieces' poses in the finger
     # frame then; the largest slip since; finger forces by piece body; tcp tracking error.
     force_at_lift: float | None = None
-    X_FPieces_lift: tuple[tuple[str, RigidTransform], ...] = ()
+    X_FPieces_lift: tuple[tuple[int, RigidTransform], ...] = ()  # (body index, X_FP).
     slip: float | None = None
     forces_by_body: tuple[tuple[int, float], ...] = ()
     tracking_error: float = 0.0
@@ -210,17 +210,15 @@ class Planner(LeafSystem):
                          if p[2] > self._regions.held_height)
             updates["held_after_lift"] = held
             updates["X_FPieces_lift"] = tuple(
-                (piece.name, X_WF.InvertAndCompose(poses[piece.body_index]))
+                (piece.body_index, X_WF.InvertAndCompose(poses[piece.body_index]))
                 for piece in self._pieces if piece.name in held)
         release = plan.phases.get("release")
         if state.X_FPieces_lift and release is not None and time <= release[0]:
             slip = state.slip or 0.0
-            for piece in self._pieces:
-                for name, X_FP_lift in state.X_FPieces_lift:
-                    if name == piece.name:
-                        X_FP = X_WF.InvertAndCompose(poses[piece.body_index])
-                        slip = max(slip, float(np.linalg.norm(
-                            X_FP.translation() - X_FP_lift.translation())))
+            for body_index, X_FP_lift in state.X_FPieces_lift:
+                X_FP = X_WF.InvertAndCompose(poses[body_index])
+                slip = max(slip, float(np.linalg.norm(
+                    X_FP.translation() - X_FP_lift.translation())))
             updates["slip"] = slip
         if time >= self._episode.max_sim_time:
             state = dataclasses.replace(state, **updates)

@@ -64,6 +64,18 @@ def _Rate(numerator: float, denominator: float) -> float | None:
     return numerator / denominator if denominator else None
 
 
+def _ClutterLabel(bounds: tuple[int, int]) -> str:
+    low, high = bounds
+    return f"{low}-{high - 1}" if high < 1000 else f">={low}"
+
+
+def _ClutterBin(record: dict) -> str:
+    """The CLUTTER_BINS label of a record's pieces near the action point."""
+    near = record.get("pieces_near_action", 0)
+    return next((_ClutterLabel(bounds) for bounds in CLUTTER_BINS
+                 if bounds[0] <= near < bounds[1]), "?")
+
+
 def _GraspStats(grasps: list[dict]) -> dict:
     successes = sum(1 for r in grasps if r["outcome"] == SORTED)
     return {"grasps": len(grasps), "successes": successes,
@@ -99,10 +111,8 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
     by_class = {}
     for record in grasps:
         by_class.setdefault(record["parameters"].get("target_bin", "?"), []).append(record)
-    by_clutter = {}
-    for low, high in CLUTTER_BINS:
-        chosen = [r for r in grasps if low <= r.get("pieces_near_action", 0) < high]
-        by_clutter[f"{low}-{high - 1}" if high < 1000 else f">={low}"] = _GraspStats(chosen)
+    by_clutter = {label: _GraspStats([r for r in grasps if _ClutterBin(r) == label])
+                  for label in map(_ClutterLabel, CLUTTER_BINS)}
     def CausesBy(key) -> dict[str, dict[str, int]]:
         table: dict[str, dict[str, int]] = {}
         for record in grasps:
@@ -110,13 +120,6 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
             if record.get("failure_cause"):
                 group[record["failure_cause"]] = group.get(record["failure_cause"], 0) + 1
         return dict(sorted(table.items()))
-
-    def ClutterBin(record) -> str:
-        near = record.get("pieces_near_action", 0)
-        for low, high in CLUTTER_BINS:
-            if low <= near < high:
-                return f"{low}-{high - 1}" if high < 1000 else f">={low}"
-        return "?"
 
     def ConfidenceBin(record) -> str:
         for low, high in zip(CONFIDENCE_BINS[:-1], CONFIDENCE_BINS[1:], strict=True):
@@ -152,7 +155,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         "grasps_by_clutter": by_clutter,
         "grasp_failure_causes_by_target_class": CausesBy(
             lambda r: r["parameters"].get("target_bin", "?")),
-        "grasp_failure_causes_by_clutter": CausesBy(ClutterBin),
+        "grasp_failure_causes_by_clutter": CausesBy(_ClutterBin),
         "grasp_failure_causes_by_confidence": CausesBy(ConfidenceBin),
         "confidence_calibration": calibration,
         "peak_finger_forces": [r["peak_finger_contact_force"] for r in grasps],

@@ -94,6 +94,27 @@ def _SampleBend(rng: np.random.Generator, bend_angle: float) -> dict[str, float]
     return {"bend_angle": bend_angle, "bend_start": bend_start, "bend_end": bend_end}
 
 
+def _TubeWithRandomDetails(rng: np.random.Generator, *, outer_radius: float,
+                           wall_thickness: float, bend_angle: float, flatten: np.ndarray,
+                           dent_amplitude: tuple[float, float],
+                           cut_slope: float) -> TubeDesign:
+    """A tube of the given size, bend and crush; draws the bend's extent, the crush angle, the
+    dents and the cut planes (in that order)."""
+    return TubeDesign(
+        outer_radius=outer_radius,
+        wall_thickness=wall_thickness,
+        **_SampleBend(rng, float(bend_angle)),
+        flatten_start=float(flatten[0]),
+        flatten_end=float(flatten[1]),
+        crush_angle=float(rng.uniform(0.0, math.pi)),
+        dent_amplitude=float(rng.uniform(*dent_amplitude)),
+        dent_modes=_SampleDentModes(rng),
+        cut_slopes=(float(rng.uniform(-cut_slope, cut_slope)),
+                    float(rng.uniform(-cut_slope, cut_slope))),
+        cut_phases=(float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0, 2 * math.pi))),
+    )
+
+
 def SampleCopperTube(rng: np.random.Generator) -> TubeDesign:
     """A copper tube fragment: bent, crushed, or both."""
     outer_radius = float(rng.uniform(0.004, 0.006))
@@ -108,18 +129,9 @@ def SampleCopperTube(rng: np.random.Generator) -> TubeDesign:
         rng.shuffle(flatten)
     else:
         flatten = rng.uniform(0.88, 1.0, size=2)
-    return TubeDesign(
-        outer_radius=outer_radius,
-        wall_thickness=wall_thickness,
-        **_SampleBend(rng, float(bend_angle)),
-        flatten_start=float(flatten[0]),
-        flatten_end=float(flatten[1]),
-        crush_angle=float(rng.uniform(0.0, math.pi)),
-        dent_amplitude=float(rng.uniform(0.00003, 0.00012)),
-        dent_modes=_SampleDentModes(rng),
-        cut_slopes=(float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-0.6, 0.6))),
-        cut_phases=(float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0, 2 * math.pi))),
-    )
+    return _TubeWithRandomDetails(
+        rng, outer_radius=outer_radius, wall_thickness=wall_thickness, bend_angle=bend_angle,
+        flatten=flatten, dent_amplitude=(0.00003, 0.00012), cut_slope=0.6)
 
 
 def SampleBrassTube(rng: np.random.Generator) -> TubeDesign:
@@ -128,54 +140,32 @@ def SampleBrassTube(rng: np.random.Generator) -> TubeDesign:
     elbow = rng.uniform() < 0.6
     bend_angle = rng.uniform(math.radians(75), math.radians(95)) if elbow else 0.0
     flatten = rng.uniform(0.93, 1.0, size=2)
-    return TubeDesign(
-        outer_radius=outer_radius,
-        wall_thickness=float(rng.uniform(0.0015, 0.0025)),
-        **_SampleBend(rng, float(bend_angle)),
-        flatten_start=float(flatten[0]),
-        flatten_end=float(flatten[1]),
-        crush_angle=float(rng.uniform(0.0, math.pi)),
-        dent_amplitude=float(rng.uniform(0.00002, 0.00006)),
-        dent_modes=_SampleDentModes(rng),
-        cut_slopes=(float(rng.uniform(-0.25, 0.25)), float(rng.uniform(-0.25, 0.25))),
-        cut_phases=(float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0, 2 * math.pi))),
-    )
+    wall_thickness = float(rng.uniform(0.0015, 0.0025))
+    return _TubeWithRandomDetails(
+        rng, outer_radius=outer_radius, wall_thickness=wall_thickness, bend_angle=bend_angle,
+        flatten=flatten, dent_amplitude=(0.00002, 0.00006), cut_slope=0.25)
 
 
 def SampleCoilBundle(rng: np.random.Generator) -> TubeDesign:
     """An end turn of a stator coil: a thick, round, curved bundle of enamelled wire."""
     outer_radius = float(rng.uniform(0.006, 0.009))
     flatten = rng.uniform(0.8, 1.0, size=2)
-    return TubeDesign(
-        outer_radius=outer_radius,
-        wall_thickness=float(rng.uniform(0.4, 0.6) * outer_radius),
-        **_SampleBend(rng, float(rng.uniform(math.radians(30), math.radians(140)))),
-        flatten_start=float(flatten[0]),
-        flatten_end=float(flatten[1]),
-        crush_angle=float(rng.uniform(0.0, math.pi)),
-        dent_amplitude=float(rng.uniform(0.00002, 0.00008)),
-        dent_modes=_SampleDentModes(rng),
-        cut_slopes=(float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.3, 0.3))),
-        cut_phases=(float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0, 2 * math.pi))),
-    )
+    wall_thickness = float(rng.uniform(0.4, 0.6) * outer_radius)
+    bend_angle = float(rng.uniform(math.radians(30), math.radians(140)))
+    return _TubeWithRandomDetails(
+        rng, outer_radius=outer_radius, wall_thickness=wall_thickness, bend_angle=bend_angle,
+        flatten=flatten, dent_amplitude=(0.00002, 0.00008), cut_slope=0.3)
 
 
 def SampleLaminationStack(rng: np.random.Generator) -> TubeDesign:
     """A fragment of a stator's silicon steel stack: a flat, nearly straight, thick slab."""
     outer_radius = float(rng.uniform(0.008, 0.011))
     flatten = rng.uniform(0.5, 0.65, size=2)
-    return TubeDesign(
-        outer_radius=outer_radius,
-        wall_thickness=float(rng.uniform(0.3, 0.4) * outer_radius),
-        **_SampleBend(rng, float(rng.uniform(0.0, math.radians(25)))),
-        flatten_start=float(flatten[0]),
-        flatten_end=float(flatten[1]),
-        crush_angle=float(rng.uniform(0.0, math.pi)),
-        dent_amplitude=float(rng.uniform(0.00001, 0.00004)),
-        dent_modes=_SampleDentModes(rng),
-        cut_slopes=(float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2))),
-        cut_phases=(float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0, 2 * math.pi))),
-    )
+    wall_thickness = float(rng.uniform(0.3, 0.4) * outer_radius)
+    bend_angle = float(rng.uniform(0.0, math.radians(25)))
+    return _TubeWithRandomDetails(
+        rng, outer_radius=outer_radius, wall_thickness=wall_thickness, bend_angle=bend_angle,
+        flatten=flatten, dent_amplitude=(0.00001, 0.00004), cut_slope=0.2)
 
 
 def SampleFin(rng: np.random.Generator) -> FinDesign:

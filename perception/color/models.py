@@ -275,13 +275,18 @@ def _SegmentationF1(images: list[_TuningImage], config: SegmentationConfig) -> d
             for minimum, (matched, predicted, truth) in counts.items()}
 
 
-def _TrainingSamples(images: list[_TuningImage], config: SegmentationConfig):
-    """(rgb, hsv, mask, class) of every component matched to a labeled instance."""
+def _TrainingSamples(images, config: SegmentationConfig):
+    """(rgb, hsv, mask, class) of every component matched to a labeled instance.
+
+    Args:
+        images: LabeledImage records (loaded one at a time here).
+    """
     samples = []
-    for image in images:
-        hsv, components = Segment(image.rgb, config)
-        for ci, ti in _Matches(components, image.truth):
-            samples.append((image.rgb, hsv, components[ci], image.truth.instances[ti].piece_class))
+    for labeled in images:
+        rgb = labeled.LoadRgb()
+        hsv, components = Segment(rgb, config)
+        for ci, ti in _Matches(components, labeled):
+            samples.append((rgb, hsv, components[ci], labeled.instances[ti].piece_class))
     return samples
 
 
@@ -309,7 +314,7 @@ def FitColorModel(kind: str, train: CocoSplit, seed: int = 0) -> ColorModel:
         [instance.mask for labeled in train.images for instance in labeled.instances],
         WORKSPACE_MARGIN_PIXELS)
     segmentation, tuning = TuneSegmentation(images, rng, polygon)
-    samples = _TrainingSamples(_LoadTuningImages(train, len(train.images), rng), segmentation)
+    samples = _TrainingSamples(train.images, segmentation)
     classes = list(train.classes)
     if not samples:
         raise DatasetError(f"{train.path}: no training component matched a labeled piece")

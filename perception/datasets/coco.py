@@ -117,6 +117,8 @@ class CocoSplit:
     path: pathlib.Path
     classes: tuple[str, ...]
     images: tuple[LabeledImage, ...]
+    # The file's COCO dict as read (what pycocotools' COCOeval takes as ground truth).
+    coco: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
 
 def ReadManifest(dataset_dir: pathlib.Path) -> dict:
@@ -211,7 +213,7 @@ def LoadCocoFile(path: pathlib.Path, known_classes: tuple[str, ...] | None = Non
         for image_id, (file_path, width, height, instances) in sorted(images.items())
     )
     ordered = tuple(classes_by_id[key] for key in sorted(classes_by_id))
-    return CocoSplit(path=path, classes=ordered, images=labeled)
+    return CocoSplit(path=path, classes=ordered, images=labeled, coco=data)
 
 
 def BuildCocoDict(image_records: list[dict], classes: tuple[str, ...]) -> dict:

@@ -5,7 +5,6 @@ Any predictor with ``name``, ``classes`` and ``Predict(rgb) -> list[Detection]``
 """
 
 import dataclasses
-import json
 import pathlib
 import time
 
@@ -73,9 +72,8 @@ def Evaluate(predictor: InstancePredictor,
                                      d.score)
                     for d in detections if d.piece_class in category_ids]
     seconds = (time.perf_counter() - started) / max(1, len(test.images))
-    ground_truth = json.loads(test.path.read_text())
     return (ComputeMetrics(matches, list(test.classes)),
-            MaskAveragePrecision(ground_truth, records), seconds)
+            MaskAveragePrecision(test.coco, records), seconds)
 
 
 def MarkdownTable(reports: list[EvaluationReport], focus_class: str | None = None) -> str:
