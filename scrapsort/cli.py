@@ -7,6 +7,7 @@
   scrapsort campaign --scenario NAME --episodes N --seeds A:B --policy P --workers K --out DIR
                      [--ray [ADDRESS]]
   scrapsort analyze DIR [--compare DIR2] [--out REPORT_DIR]
+  scrapsort label --data DIR [--host 127.0.0.1] [--port 8765] [--classes A,B] [--model FILE]
 
 Every bad input (malformed or unknown scenario fields, missing files, impossible requests) is
 answered with one line on stderr and exit code 2.
@@ -122,6 +123,33 @@ def _AnalyzeCommand(arguments: argparse.Namespace) -> int:
     return 0
 
 
+def _LabelCommand(arguments: argparse.Namespace) -> int:
+    from scrapsort.labeling.server import IsLoopback, LabelingApp, MakeServer
+    from scrapsort.labeling.store import LabelStore
+
+    classes = tuple(arguments.classes.split(",")) if arguments.classes else None
+    store = LabelStore(pathlib.Path(arguments.data), classes)
+    app = LabelingApp(store, pathlib.Path(arguments.model) if arguments.model else None)
+    if not IsLoopback(arguments.host):
+        print(f"scrapsort: warning: listening on {arguments.host}, reachable beyond this "
+              "machine; anyone who reaches it can read and change the labels", file=sys.stderr)
+    try:
+        server = MakeServer(app, arguments.host, arguments.port)
+    except OSError as error:
+        raise UserInputError(f"cannot listen on {arguments.host}:{arguments.port} "
+                             f"({error.strerror})") from None
+    host, port = server.server_address[:2]
+    print(f"scrapsort label: serving {store.data_dir} at http://{host}:{port}/ "
+          "(Ctrl+C stops)", flush=True)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
+    return 0
+
+
 def _MergeOverrides(overrides: dict, text: str) -> dict:
     try:
         extra = yaml.safe_load(text)
@@ -203,6 +231,18 @@ def MakeParser() -> argparse.ArgumentParser:
     analyze.add_argument("--compare", help="a second campaign folder to compare against")
     analyze.add_argument("--out", help="report folder (default: CAMPAIGN/report)")
     analyze.set_defaults(handler=_AnalyzeCommand)
+
+    label = commands.add_parser(
+        "label", help="the labeling and training web UI on a folder of images")
+    label.add_argument("--data", required=True,
+                       help="data folder: a scrapsort dataset, or a folder of images")
+    label.add_argument("--host", default="127.0.0.1",
+                       help="address to listen on (default 127.0.0.1: this machine only)")
+    label.add_argument("--port", type=int, default=8765, help="port (0 picks a free one)")
+    label.add_argument("--classes", help="comma-separated class names for a new folder "
+                                         "(default: the dataset's, else Cu,CuAl)")
+    label.add_argument("--model", help="a saved colour model (.model.json) to auto-label with")
+    label.set_defaults(handler=_LabelCommand)
     return parser
 
 

@@ -54,6 +54,8 @@ def WriteJsonAtomically(path: pathlib.Path, data) -> None:
     try:
         with os.fdopen(descriptor, "w") as stream:
             json.dump(data, stream, indent=1, sort_keys=True)
+            stream.flush()
+            os.fsync(stream.fileno())
         os.replace(temporary, path)
     except BaseException:
         pathlib.Path(temporary).unlink(missing_ok=True)
