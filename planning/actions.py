@@ -41,8 +41,8 @@ class Outcome(enum.Enum):
     SORTED_CORRECTLY = "sorted_correctly"  # One piece grasped and put in its bin.
     WRONG_BIN = "wrong_bin"  # One piece grasped and put in another class's bin.
     MULTI_PICK = "multi_pick"  # Several pieces ended in the bin at once.
-    DROPPED_IN_TRANSIT = "dropped_in_transit"  # Held after the lift, not in the bin at the end.
-    STUCK_TO_GRIPPER = "stuck_to_gripper"  # Still in the air on the gripper after the release.
+    DROPPED_IN_TRANSIT = "dropped_in_transit"  # Held after the lift, lost before the release.
+    STUCK_TO_GRIPPER = "stuck_to_gripper"  # Still on the pads when they opened over the bin.
     MISSED = "missed"  # Nothing between the pads after closing.
     COLLISION = "collision"  # The fingers landed on a piece and grasped nothing.
     PUSHED = "pushed"  # A push moved pieces and none left the workspace.

@@ -121,7 +121,7 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
                 positions_after: np.ndarray, held_after_lift: list[str],
                 approach_contact_force: float, collision_force: float,
                 tracking_error: float = 0.0, unreachable_error: float = np.inf,
-                timed_out: bool = False) -> Judgement:
+                timed_out: bool = False, held_after_release: tuple[str, ...] = ()) -> Judgement:
     """Classifies one action's outcome from the pieces' locations before and after it.
 
     An action cut short by the episode's time budget is a timeout; one during which the tcp
@@ -130,7 +130,7 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
     """
     judgement = _JudgeAction(action_type, pieces, locations_before, locations_after,
                              positions_before, positions_after, held_after_lift,
-                             approach_contact_force, collision_force)
+                             approach_contact_force, collision_force, held_after_release)
     if timed_out:
         return dataclasses.replace(judgement, outcome=Outcome.TIMEOUT, failure_cause="timeout")
     failed = judgement.outcome in (Outcome.MISSED, Outcome.COLLISION, Outcome.NO_EFFECT)
@@ -142,7 +142,7 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
 
 def _JudgeAction(action_type, pieces, locations_before, locations_after, positions_before,
                  positions_after, held_after_lift, approach_contact_force,
-                 collision_force) -> Judgement:
+                 collision_force, held_after_release) -> Judgement:
     moved = [piece.name for piece, before, after in
              zip(pieces, positions_before, positions_after, strict=True)
              if np.linalg.norm(after - before) > MOVED_DISTANCE]
@@ -166,7 +166,9 @@ def _JudgeAction(action_type, pieces, locations_before, locations_after, positio
             outcome, cause = Outcome.SORTED_CORRECTLY, None
         else:
             outcome, cause = Outcome.WRONG_BIN, "wrong_bin"
-    elif any(after == HELD for after in locations_after):
+    elif held_after_release or any(after == HELD for after in locations_after):
+        # Still on the pads when they had opened over the bin (it may fall off later, on the
+        # way back): the release failed, not the transport.
         outcome, cause = Outcome.STUCK_TO_GRIPPER, "stuck_to_gripper"
     elif held_after_lift:
         outcome, cause = Outcome.DROPPED_IN_TRANSIT, "dropped_in_transit"

@@ -65,6 +65,8 @@ class PlannerState:
     width_at_close: float | None = None
     width_after_lift: float | None = None
     held_after_lift: tuple[str, ...] = ()
+    # Pieces still in the air when the pads have opened over the bin (None until then).
+    held_after_release: tuple[str, ...] | None = None
     # Finger contact force at the top of the lift, and the held pieces' poses in the finger
     # frame then; the largest slip since; finger forces by piece body; tcp tracking error.
     force_at_lift: float | None = None
@@ -213,6 +215,11 @@ class Planner(LeafSystem):
                 (piece.body_index, X_WF.InvertAndCompose(poses[piece.body_index]))
                 for piece in self._pieces if piece.name in held)
         release = plan.phases.get("release")
+        if release is not None and time >= release[1] and state.held_after_release is None:
+            positions = PiecePositions(poses, self._pieces)
+            updates["held_after_release"] = tuple(
+                piece.name for piece, p in zip(self._pieces, positions, strict=True)
+                if p[2] > self._regions.held_height)
         if state.X_FPieces_lift and release is not None and time <= release[0]:
             slip = state.slip or 0.0
             for body_index, X_FP_lift in state.X_FPieces_lift:
@@ -263,7 +270,8 @@ class Planner(LeafSystem):
             state, mode=Mode.EXECUTING, mode_start_time=time, plan=plan, action=action,
             action_start_time=time, locations_before=locations, positions_before=positions,
             peak_force=0.0, approach_force=0.0, width_at_close=None, width_after_lift=None,
-            held_after_lift=(), force_at_lift=None, X_FPieces_lift=(), slip=None,
+            held_after_lift=(), held_after_release=None, force_at_lift=None,
+            X_FPieces_lift=(), slip=None,
             forces_by_body=(), tracking_error=0.0,
         )
 
@@ -278,7 +286,7 @@ class Planner(LeafSystem):
             held_after_lift=list(state.held_after_lift),
             approach_contact_force=state.approach_force, collision_force=COLLISION_FORCE,
             tracking_error=state.tracking_error, unreachable_error=UNREACHABLE_TRACKING_ERROR,
-            timed_out=timed_out,
+            timed_out=timed_out, held_after_release=tuple(state.held_after_release or ()),
         )
         held = set(state.held_after_lift)
         forces = dict(state.forces_by_body)

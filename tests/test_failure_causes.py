@@ -45,6 +45,14 @@ SCENES = {
         "motion": {"push_length": 0.12, "push_brush_clearance": 0.0},
         "episode": {"script": [{"type": "push", "x": 0.45, "y": 0.18, "theta": math.pi / 2}]},
     },
+    # A bent copper tube fragment (scrap seed 16) grasped across its middle: a pad ends up
+    # between two of the piece's convex hulls, so the piece hangs on that pad when the pads
+    # open over the bin (seen in seeded episodes too; see README, Known limitations).
+    "stuck_to_gripper": {
+        "random_seed": 16,
+        "scrap": {"longest_dimension_range": [0.04, 0.06]},
+        "episode": {"script": [_Grasp(0.452, 0.0, 1.5015)]},
+    },
     # The episode's time budget ends in the middle of a grasp.
     "timeout": {"episode": {"max_sim_time": 3.0, "script": [_Grasp(0.45, 0.0, math.pi / 2)]}},
 }

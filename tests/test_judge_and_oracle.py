@@ -46,6 +46,17 @@ def test_grasp_outcomes(after, held, force, outcome):
     assert _Judge(after, held, force).outcome == outcome
 
 
+def test_a_piece_still_on_the_open_pads_is_stuck_even_if_it_falls_off_later():
+    before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
+    judgement = JudgeAction(action_type="grasp", pieces=PIECES,
+                            locations_before=["tray", "tray"], locations_after=["out", "tray"],
+                            positions_before=before, positions_after=before + 0.1,
+                            held_after_lift=["a"], approach_contact_force=0.0,
+                            collision_force=2.0, held_after_release=("a",))
+    assert judgement.outcome == Outcome.STUCK_TO_GRIPPER
+    assert judgement.failure_cause == "stuck_to_gripper"
+
+
 def test_unreachable_and_timeout():
     def Judge(**extra):
         before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
