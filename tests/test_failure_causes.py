@@ -45,6 +45,13 @@ SCENES = {
         "motion": {"push_length": 0.12, "push_brush_clearance": 0.0},
         "episode": {"script": [{"type": "push", "x": 0.45, "y": 0.18, "theta": math.pi / 2}]},
     },
+    # A copper piece with an aluminium fin (scrap seed 213) pinched near one end: it holds
+    # through the lift, swings about the pads and is flung out as the carry speeds up.
+    "dropped_in_transit": {
+        "random_seed": 213,
+        "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
+        "episode": {"script": [_Grasp(0.4308, 0.0, 1.5085, "CuAl")]},
+    },
     # A bent copper tube fragment (scrap seed 16) grasped across its middle: a pad ends up
     # between two of the piece's convex hulls, so the piece hangs on that pad when the pads
     # open over the bin (seen in seeded episodes too; see README, Known limitations).
@@ -83,6 +90,9 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
         assert record["pieces_out_of_workspace"] == ["scrap_000"]
     if cause == "unreachable":
         assert record["tracking_error"] > 0.03
+    if cause == "dropped_in_transit":
+        assert record["finger_force_at_lift"] > 1.0  # Held at the top of the lift,
+        assert record["slip_during_transport"] > 0.05  # then lost before the release.
     if cause in ("wrong_bin", "multi_pick"):
         assert record["finger_force_at_lift"] > 1.0
         assert record["slip_during_transport"] < 0.01
