@@ -24,6 +24,8 @@ from models.robot import TCP_FRAME_NAME
 from models.scrap.generator import GenerateScrapPieces, ScrapPiece
 from perception.camera_geometry import CameraModel
 from perception.ground_truth import GroundTruthDetector
+from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
+from perception.predictor_system import PredictorDetector
 from planning.differential_ik import MakeControlPlant, MakeDifferentialIk, TcpPose
 from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.planner import Planner
@@ -122,8 +124,16 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     classes_by_label = {piece.body_index: piece.piece_class for piece in tracked}
     camera = CameraModel(intrinsics=CameraIntrinsics(scenario), X_WC=layout.X_WCamera)
 
-    detector = builder.AddNamedSystem("perception", GroundTruthDetector(classes_by_label))
-    builder.Connect(station.GetOutputPort("camera.label_image"), detector.get_input_port())
+    if scenario.perception.detector == "maskrcnn":
+        predictor = MaskRcnnPredictor.Load(
+            ShippedCheckpoint() if not scenario.perception.checkpoint
+            else pathlib.Path(scenario.perception.checkpoint),
+            expected_classes=tuple(b.piece_class for b in scenario.bins))
+        detector = builder.AddNamedSystem("perception", PredictorDetector(predictor))
+        builder.Connect(station.GetOutputPort("camera.rgb_image"), detector.get_input_port())
+    else:
+        detector = builder.AddNamedSystem("perception", GroundTruthDetector(classes_by_label))
+        builder.Connect(station.GetOutputPort("camera.label_image"), detector.get_input_port())
 
     workspace = WorkspaceBounds(center=tuple(scenario.tray.center),
                                 half_width=scenario.tray.inner_width / 2,

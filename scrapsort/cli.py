@@ -3,7 +3,9 @@
   scrapsort episode [--scenario NAME_OR_FILE] [--seed N] [--pieces N] [--policy NAME]
                     [--out DIR] [--set YAML]
   scrapsort dataset --scenario NAME --images N --seed S --out DIR
-  scrapsort evaluate --model {color,svm-hsv,svm-rgb} --dataset DIR [--train DIR] [--out DIR]
+  scrapsort evaluate --model {color,svm-hsv,svm-rgb,maskrcnn} --dataset DIR [--train DIR]
+                     [--load-model FILE] [--out DIR]
+  scrapsort train-maskrcnn --dataset DIR --config {default,paper,tiny} --out DIR [--epochs N]
   scrapsort campaign --scenario NAME --episodes N --seeds A:B --policy P --workers K --out DIR
                      [--ray [ADDRESS]]
   scrapsort analyze DIR [--compare DIR2] [--out REPORT_DIR]
@@ -84,6 +86,16 @@ def _EvaluateCommand(arguments: argparse.Namespace) -> int:
         load_model=pathlib.Path(arguments.load_model) if arguments.load_model else None,
     )
     print(report.markdown)
+    return 0
+
+
+def _TrainMaskRcnnCommand(arguments: argparse.Namespace) -> int:
+    from perception.maskrcnn.train import TrainMaskRcnn
+
+    status = TrainMaskRcnn(dataset=pathlib.Path(arguments.dataset), config_name=arguments.config,
+                           out=pathlib.Path(arguments.out), epochs=arguments.epochs,
+                           seed=arguments.seed, threads=arguments.threads)
+    print(json.dumps(status, indent=2))
     return 0
 
 
@@ -201,13 +213,24 @@ def MakeParser() -> argparse.ArgumentParser:
     evaluate = commands.add_parser(
         "evaluate", help="fit a classifier on a dataset's train split, score its test split")
     evaluate.add_argument("--model", required=True,
-                          help="color, svm-hsv, svm-rgb or ground-truth")
+                          help="color, svm-hsv, svm-rgb or maskrcnn")
     evaluate.add_argument("--dataset", required=True, help="dataset whose test split is scored")
     evaluate.add_argument("--train", help="dataset whose train split fits the model "
                                           "(default: --dataset)")
-    evaluate.add_argument("--load-model", help="a saved model file instead of fitting one")
+    evaluate.add_argument("--load-model", help="a saved model file instead of fitting one "
+                                               "(maskrcnn: a checkpoint; default: the shipped one)")
     evaluate.add_argument("--out", help="report folder (JSON, Markdown and the fitted model)")
     evaluate.set_defaults(handler=_EvaluateCommand)
+
+    train = commands.add_parser(
+        "train-maskrcnn", help="train Mask R-CNN from scratch on a dataset (resumes a run)")
+    train.add_argument("--dataset", required=True, help="a scrapsort dataset folder")
+    train.add_argument("--config", default="default", help="default, paper or tiny")
+    train.add_argument("--out", required=True, help="run folder (checkpoints, curve)")
+    train.add_argument("--epochs", type=int, help="epochs (default: the config's)")
+    train.add_argument("--seed", type=int, default=0, help="seed of weights and batches")
+    train.add_argument("--threads", type=int, help="CPU threads (default: all)")
+    train.set_defaults(handler=_TrainMaskRcnnCommand)
 
     campaign = commands.add_parser(
         "campaign", help="run many seeded episodes in parallel processes (resumable)")

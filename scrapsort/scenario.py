@@ -195,6 +195,16 @@ class EpisodeConfig:
 
 
 @dataclasses.dataclass
+class PerceptionConfig:
+    # What finds and classifies the pieces in the camera image for the policy:
+    # "ground_truth" (the renderer's label image: exact masks, true classes) or "maskrcnn"
+    # (a trained Mask R-CNN on the RGB image).
+    detector: str = "ground_truth"
+    # The Mask R-CNN checkpoint for "maskrcnn"; empty: the shipped default.
+    checkpoint: str = ""
+
+
+@dataclasses.dataclass
 class Scenario:
     # Seed of every random choice in the episode (pieces, drop poses, policy sampling).
     random_seed: int = 0
@@ -228,6 +238,7 @@ class Scenario:
     pile: PileConfig = dataclasses.field(default_factory=PileConfig)
     motion: MotionConfig = dataclasses.field(default_factory=MotionConfig)
     oracle: OracleConfig = dataclasses.field(default_factory=OracleConfig)
+    perception: PerceptionConfig = dataclasses.field(default_factory=PerceptionConfig)
     episode: EpisodeConfig = dataclasses.field(default_factory=EpisodeConfig)
     # Synthetic image datasets (``scrapsort dataset``): counts, spreads, randomization.
     dataset: DatasetConfig = dataclasses.field(default_factory=DatasetConfig)
@@ -335,6 +346,9 @@ def ValidateScenario(scenario: Scenario) -> None:
             len(scenario.pile.placements) != scenario.num_pieces
             or any(len(placement) != 3 for placement in scenario.pile.placements)):
         raise UserInputError("pile.placements needs one [x, y, yaw] per piece for kind 'placed'")
+    if scenario.perception.detector not in ("ground_truth", "maskrcnn"):
+        raise UserInputError(f"perception.detector: '{scenario.perception.detector}' is not "
+                             "'ground_truth' or 'maskrcnn'")
     for action in scenario.episode.script:
         if action.type not in ("grasp", "push"):
             raise UserInputError(f"episode.script: action type '{action.type}' is not 'grasp' "

@@ -16,6 +16,9 @@ from perception.evaluation.metrics import ComputeMetrics, Metrics
 from perception.predictor import InstancePredictor
 from scrapsort.errors import UserInputError
 
+# Mask R-CNN is trained by ``scrapsort train-maskrcnn``; evaluate loads a checkpoint (the
+# shipped one unless --load-model names another).
+MASK_RCNN = "maskrcnn"
 PRECISION_RECALL_NOTE = (
     "Precision = right / predicted as the class, recall = right / truly of the class (standard "
     "definitions; an instance is right when a prediction of its class overlaps it with mask "
@@ -55,7 +58,13 @@ def MakePredictor(model: str, train: CocoSplit | None, load_model: pathlib.Path 
                                      f"not '{model}'")
             return predictor
         return FitColorModel(model, train)
-    raise UserInputError(f"unknown model '{model}' (available: {', '.join(COLOR_MODELS)})")
+    if model == MASK_RCNN:
+        from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
+
+        return MaskRcnnPredictor.Load(load_model or ShippedCheckpoint(),
+                                      expected_classes=tuple(classes))
+    raise UserInputError(f"unknown model '{model}' (available: "
+                         f"{', '.join((*COLOR_MODELS, MASK_RCNN))})")
 
 
 def Evaluate(predictor: InstancePredictor,
@@ -105,7 +114,7 @@ def RunEvaluation(*, model: str, dataset: pathlib.Path, train_dataset: pathlib.P
         raise UserInputError(f"{dataset}: the test split has no images")
     train_source = train_dataset or dataset
     train = None
-    if load_model is None:
+    if load_model is None and model != MASK_RCNN:
         train = LoadCocoSplit(train_source, "train")
         if tuple(train.classes) != tuple(test.classes):
             raise UserInputError(f"{train_source} classes {list(train.classes)} differ from "

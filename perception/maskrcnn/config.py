@@ -1,0 +1,76 @@
+"""Mask R-CNN configurations: the paper's ResNet-50-FPN, a CPU-first default, a tiny one for tests.
+
+Every size lives here. The default crops the workspace out of the 640 x 480 camera frame and
+scales it to ``input_size`` pixels a side, about 1.7 mm per pixel over the tray, so that a
+3-6 cm piece spans 17-35 pixels.
+"""
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class MaskRcnnConfig:
+    name: str
+    # ResNet stages: "resnet50" (torchvision's), or "resnet10" (BasicBlock, one block a stage).
+    backbone: str
+    # Channels of every FPN level.
+    fpn_channels: int
+    # Groups of the GroupNorm layers that replace batch norm (training starts from scratch,
+    # with small batches).
+    norm_groups: int
+    # Box head hidden width; mask head conv widths.
+    box_representation: int
+    mask_layers: tuple[int, ...]
+    # Anchor side per FPN level (P2..P6), pixels of the network input, and aspect ratios.
+    anchor_sizes: tuple[int, ...]
+    anchor_ratios: tuple[float, ...]
+    # (u_min, v_min, u_max, v_max) of the camera frame that the network sees, or None for the
+    # whole frame; then scaled so that its longer side is ``input_size``.
+    crop_box: tuple[int, int, int, int] | None
+    input_size: int
+    # Proposals kept before and after NMS, training and test.
+    rpn_pre_nms_train: int
+    rpn_post_nms_train: int
+    rpn_pre_nms_test: int
+    rpn_post_nms_test: int
+    box_batch_size_per_image: int
+    detections_per_image: int
+    # Detections below this score are dropped; mask probability threshold.
+    score_threshold: float = 0.5
+    mask_threshold: float = 0.5
+    # Training.
+    batch_size: int = 4
+    learning_rate: float = 1e-3
+    weight_decay: float = 1e-4
+    warmup_iterations: int = 200
+    epochs: int = 40
+
+
+# The camera frame's part that holds the tray (inner 0.45 m plus walls and a jitter margin).
+WORKSPACE_CROP = (112, 8, 536, 432)
+
+CONFIGS = {
+    "paper": MaskRcnnConfig(
+        name="paper", backbone="resnet50", fpn_channels=256, norm_groups=32,
+        box_representation=1024, mask_layers=(256, 256, 256, 256),
+        anchor_sizes=(16, 32, 64, 128, 256), anchor_ratios=(0.5, 1.0, 2.0),
+        crop_box=None, input_size=640, rpn_pre_nms_train=2000, rpn_post_nms_train=2000,
+        rpn_pre_nms_test=1000, rpn_post_nms_test=1000, box_batch_size_per_image=512,
+        detections_per_image=100, batch_size=2, learning_rate=5e-4),
+    "default": MaskRcnnConfig(
+        name="default", backbone="resnet10", fpn_channels=128, norm_groups=16,
+        box_representation=256, mask_layers=(128, 128),
+        anchor_sizes=(12, 24, 48, 96, 192), anchor_ratios=(0.5, 1.0, 2.0),
+        crop_box=WORKSPACE_CROP, input_size=288, rpn_pre_nms_train=600,
+        rpn_post_nms_train=300, rpn_pre_nms_test=300, rpn_post_nms_test=60,
+        box_batch_size_per_image=128, detections_per_image=40),
+    # For tests only: trains in seconds, learns little.
+    "tiny": MaskRcnnConfig(
+        name="tiny", backbone="resnet10", fpn_channels=64, norm_groups=8,
+        box_representation=128, mask_layers=(64, 64),
+        anchor_sizes=(8, 16, 32, 64, 128), anchor_ratios=(0.5, 1.0, 2.0),
+        crop_box=WORKSPACE_CROP, input_size=224, rpn_pre_nms_train=300,
+        rpn_post_nms_train=150, rpn_pre_nms_test=150, rpn_post_nms_test=30,
+        box_batch_size_per_image=64, detections_per_image=30, score_threshold=0.3,
+        batch_size=1, learning_rate=3e-3, warmup_iterations=20, epochs=60),
+}

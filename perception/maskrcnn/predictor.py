@@ -1,0 +1,49 @@
+"""Mask R-CNN as an InstancePredictor: camera frame in, detections (frame masks) out."""
+
+import pathlib
+
+import numpy as np
+import torch
+
+from perception.detections import BoundingBox, Detection
+from perception.maskrcnn.checkpoint import LoadCheckpoint
+from perception.maskrcnn.config import MaskRcnnConfig
+from perception.maskrcnn.model import Mapping, ProbabilitiesToFrame, ToInput
+
+# The checkpoint shipped with the project (trained by scripts/train_shipped_maskrcnn.sh).
+SHIPPED_CHECKPOINT = pathlib.Path(__file__).parent / "weights" / "default.pt"
+
+
+def ShippedCheckpoint() -> pathlib.Path:
+    return SHIPPED_CHECKPOINT
+
+
+class MaskRcnnPredictor:
+    """Runs a trained network on (H, W, 3) uint8 RGB frames."""
+
+    def __init__(self, model: torch.nn.Module, config: MaskRcnnConfig, classes: list[str],
+                 name: str | None = None):
+        self.model, self.config, self.classes = model.eval(), config, list(classes)
+        self.name = name or f"maskrcnn-{config.name}"
+
+    @classmethod
+    def Load(cls, path: pathlib.Path, expected_classes: tuple[str, ...] | None = None,
+             expected_config: str | None = None) -> "MaskRcnnPredictor":
+        model, config, classes, _ = LoadCheckpoint(path, expected_classes, expected_config)
+        return cls(model, config, classes)
+
+    @torch.inference_mode()
+    def Predict(self, rgb: np.ndarray) -> list[Detection]:
+        height, width = rgb.shape[:2]
+        mapping = Mapping(self.config, height, width)
+        (output,) = self.model([ToInput(rgb[..., :3], mapping)])
+        keep = output["scores"] >= self.config.score_threshold
+        masks = ProbabilitiesToFrame(output["masks"][keep], mapping, height, width,
+                                     self.config.mask_threshold)
+        detections = []
+        for mask, label, score in zip(masks, output["labels"][keep].tolist(),
+                                      output["scores"][keep].tolist(), strict=True):
+            if mask.any():
+                detections.append(Detection(mask=mask, piece_class=self.classes[label - 1],
+                                            score=float(score), box=BoundingBox(mask)))
+        return detections

@@ -1,0 +1,258 @@
+"""``scrapsort train-maskrcnn``: train Mask R-CNN from scratch on a scrapsort dataset.
+
+The run folder holds ``training.json`` (arguments and status), ``last.pt`` (weights,
+optimizer and curve after the latest epoch: a killed run resumes from it), ``best.pt`` (the
+epoch with the best validation score, for inference), ``curve.csv`` and ``curve.png``.
+Augmentation: quarter turns and flips of the top-down view, brightness, contrast and
+saturation jitter. Schedule: AdamW, linear warm-up, cosine decay to zero at the last epoch.
+Validation each epoch on the dataset's test split: per-class precision and recall (mask IoU
+>= 0.5) and COCO mask mAP.
+"""
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import pathlib
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from torchvision.ops import masks_to_boxes
+
+from perception.datasets.coco import CocoSplit, LoadCocoSplit, ReadManifest, WriteJsonAtomically
+from perception.evaluation.run import Evaluate
+from perception.maskrcnn.checkpoint import LoadCheckpoint, ReadCheckpoint, SaveCheckpoint
+from perception.maskrcnn.config import CONFIGS, MaskRcnnConfig
+from perception.maskrcnn.model import BuildMaskRcnn, Mapping, MasksToInput, ToInput
+from perception.maskrcnn.predictor import MaskRcnnPredictor
+from scrapsort.errors import UserInputError
+
+TRAINING_FILE = "training.json"
+CURVE_FIELDS = ("epoch", "iterations", "learning_rate", "loss", "loss_classifier",
+                "loss_box_reg", "loss_mask", "loss_objectness", "loss_rpn_box_reg",
+                "wall_seconds", "validation_score", "mask_map")
+# Largest gradient norm; a few from-scratch steps otherwise blow up.
+GRADIENT_CLIP = 10.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Sample:
+    image: torch.Tensor  # (3, h, w) float in [0, 1], cropped and scaled.
+    masks: torch.Tensor  # (N, h, w) uint8.
+    labels: torch.Tensor  # (N,) int64, 1-based class indices.
+
+
+def LoadSamples(split: CocoSplit, config: MaskRcnnConfig) -> list[Sample]:
+    samples = []
+    for labeled in split.images:
+        rgb = labeled.LoadRgb()
+        mapping = Mapping(config, labeled.height, labeled.width)
+        if labeled.instances:
+            masks = MasksToInput(np.stack([i.mask for i in labeled.instances]), mapping)
+        else:
+            masks = torch.zeros((0, *mapping.input_shape), dtype=torch.uint8)
+        labels = torch.tensor([split.classes.index(i.piece_class) + 1
+                               for i in labeled.instances], dtype=torch.int64)
+        samples.append(Sample(ToInput(rgb, mapping), masks, labels))
+    return samples
+
+
+def Augment(sample: Sample, rng: np.random.Generator,
+            enabled: bool = True) -> tuple[torch.Tensor, dict]:
+    """A random quarter turn, flip and colour jitter of a sample, with its target dict."""
+    image, masks = sample.image, sample.masks
+    if not enabled:
+        return _Target(image, masks, sample.labels)
+    turns = int(rng.integers(4))
+    image, masks = torch.rot90(image, turns, (1, 2)), torch.rot90(masks, turns, (1, 2))
+    if rng.random() < 0.5:
+        image, masks = image.flip(2), masks.flip(2)
+    brightness, contrast, saturation = rng.uniform(0.75, 1.25, size=3)
+    gray = image.mean(dim=0, keepdim=True)
+    image = gray + (image - gray) * saturation
+    image = (image - image.mean()) * contrast + image.mean()
+    image = (image * brightness).clamp(0.0, 1.0)
+    return _Target(image, masks, sample.labels)
+
+
+def _Target(image: torch.Tensor, masks: torch.Tensor,
+            labels: torch.Tensor) -> tuple[torch.Tensor, dict]:
+    keep = masks.flatten(1).any(dim=1).bool()
+    masks, labels = masks[keep], labels[keep]
+    boxes = masks_to_boxes(masks) if len(masks) else torch.zeros((0, 4))
+    boxes[:, 2:] += 1.0  # Inclusive pixel boxes to corner coordinates.
+    return image.contiguous(), {"boxes": boxes, "labels": labels, "masks": masks.contiguous()}
+
+
+def LearningRate(config: MaskRcnnConfig, iteration: int, total: int) -> float:
+    if iteration < config.warmup_iterations:
+        return config.learning_rate * (iteration + 1) / config.warmup_iterations
+    progress = (iteration - config.warmup_iterations) / max(1, total - config.warmup_iterations)
+    return config.learning_rate * 0.5 * (1.0 + math.cos(math.pi * min(1.0, progress)))
+
+
+def ValidationScore(metrics) -> float:
+    """Mean over classes of the F1 of precision and recall (0 where undefined)."""
+    scores = []
+    for value in metrics.per_class.values():
+        p, r = value.precision or 0.0, value.recall or 0.0
+        scores.append(2 * p * r / (p + r) if p + r else 0.0)
+    return float(np.mean(scores)) if scores else 0.0
+
+
+def _PlotCurve(rows: list[dict], path: pathlib.Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (loss_axes, score_axes) = plt.subplots(1, 2, figsize=(10, 4))
+    epochs = [row["epoch"] for row in rows]
+    for key in ("loss", "loss_classifier", "loss_box_reg", "loss_mask", "loss_objectness"):
+        loss_axes.plot(epochs, [row[key] for row in rows], label=key)
+    loss_axes.set_yscale("log")
+    loss_axes.set_xlabel("epoch")
+    loss_axes.set_title("training loss")
+    loss_axes.legend(fontsize=7)
+    score_axes.plot(epochs, [row["validation_score"] for row in rows], label="mean class F1")
+    score_axes.plot(epochs, [row["mask_map"] for row in rows], label="mask mAP")
+    score_axes.set_ylim(0, 1)
+    score_axes.set_xlabel("epoch")
+    score_axes.set_title("validation")
+    score_axes.legend(fontsize=7)
+    figure.tight_layout()
+    temporary = path.with_name(f".{path.name}.tmp.png")
+    figure.savefig(temporary, dpi=100)
+    plt.close(figure)
+    os.replace(temporary, path)
+
+
+def _WriteCurve(rows: list[dict], out: pathlib.Path) -> None:
+    temporary = out / ".curve.csv.tmp"
+    with temporary.open("w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=CURVE_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(temporary, out / "curve.csv")
+    _PlotCurve(rows, out / "curve.png")
+
+
+def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
+                  epochs: int | None = None, seed: int = 0, threads: int | None = None,
+                  augment: bool = True,
+                  progress: Callable[[str], None] | None = None) -> dict:
+    """Trains (or resumes) a run; returns the final training.json contents."""
+    if config_name not in CONFIGS:
+        raise UserInputError(f"unknown Mask R-CNN config '{config_name}' (available: "
+                             f"{', '.join(CONFIGS)})")
+    config = CONFIGS[config_name]
+    epochs = epochs or config.epochs
+    if epochs < 1:
+        raise UserInputError(f"--epochs must be at least 1, got {epochs}")
+    dataset = pathlib.Path(dataset)
+    manifest = ReadManifest(dataset)
+    if not manifest.get("complete"):
+        raise UserInputError(f"{dataset}: the dataset is not complete; finish generating it")
+    out = pathlib.Path(out)
+    arguments = {"dataset": str(dataset.resolve()), "dataset_fingerprint":
+                 manifest.get("fingerprint"), "config": config_name, "epochs": epochs,
+                 "seed": seed, "augment": augment}
+    out.mkdir(parents=True, exist_ok=True)
+    training_path = out / TRAINING_FILE
+    if training_path.is_file():
+        previous = json.loads(training_path.read_text())
+        if previous.get("arguments") != arguments:
+            raise UserInputError(f"{out} holds a training run with other arguments "
+                                 f"({previous.get('arguments')}); choose another --out")
+    elif any(out.iterdir()):
+        raise UserInputError(f"{out} is not empty and holds no training run")
+    torch.set_num_threads(threads or os.cpu_count() or 1)
+    say = progress or (lambda message: print(message, file=sys.stderr, flush=True))
+
+    train_split, test_split = LoadCocoSplit(dataset, "train"), LoadCocoSplit(dataset, "test")
+    classes = list(train_split.classes)
+    torch.manual_seed(seed)
+    model = BuildMaskRcnn(config, len(classes))
+    rows, start_epoch, iteration, best, payload = [], 0, 0, -1.0, None
+    if (out / "last.pt").is_file():
+        model, _, _, payload = LoadCheckpoint(out / "last.pt", tuple(classes), config_name)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.learning_rate,
+                                  weight_decay=config.weight_decay)
+    if payload is not None:
+        optimizer.load_state_dict(payload["optimizer"])
+        rows, start_epoch = list(payload["curve"]), int(payload["epoch"])
+        iteration, best = int(payload["iteration"]), float(payload["best_score"])
+        say(f"resuming {out} after epoch {start_epoch}")
+    status = {"arguments": arguments, "classes": classes, "status": "running",
+              "epochs_done": start_epoch, "best_epoch": None, "best_score": best}
+    if (out / "best.pt").is_file():
+        status["best_epoch"] = ReadCheckpoint(out / "best.pt").get("epoch")
+    WriteJsonAtomically(training_path, status)
+
+    samples = LoadSamples(train_split, config)
+    batches_per_epoch = math.ceil(len(samples) / config.batch_size)
+    total = epochs * batches_per_epoch
+    for epoch in range(start_epoch, epochs):
+        model.train()
+        started = time.perf_counter()
+        order = np.random.default_rng([seed, epoch]).permutation(len(samples))
+        # torchvision's proposal samplers draw from torch's global generator: seed it per
+        # epoch, so that a resumed run repeats an uninterrupted one exactly.
+        torch.manual_seed(int(np.random.default_rng([seed, epoch, 1]).integers(2**31)))
+        sums: dict[str, float] = {}
+        for batch_index in range(batches_per_epoch):
+            indices = order[batch_index * config.batch_size:(batch_index + 1) * config.batch_size]
+            rng = np.random.default_rng([seed, epoch, batch_index])
+            images, targets = zip(*(Augment(samples[i], rng, augment) for i in indices),
+                                  strict=True)
+            for group in optimizer.param_groups:
+                group["lr"] = LearningRate(config, iteration, total)
+            losses = model(list(images), list(targets))
+            loss = sum(losses.values())
+            if not torch.isfinite(loss):
+                raise RuntimeError(f"training diverged at epoch {epoch + 1} (loss {loss})")
+            optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), GRADIENT_CLIP)
+            optimizer.step()
+            iteration += 1
+            for key, value in losses.items():
+                sums[key] = sums.get(key, 0.0) + float(value.detach())
+            sums["loss"] = sums.get("loss", 0.0) + float(loss.detach())
+        model.eval()
+        metrics, mask_map, _ = Evaluate(MaskRcnnPredictor(model, config, classes), test_split)
+        score = ValidationScore(metrics)
+        row = {"epoch": epoch + 1, "iterations": iteration,
+               "learning_rate": LearningRate(config, iteration - 1, total),
+               **{key: sums.get(key, 0.0) / batches_per_epoch
+                  for key in CURVE_FIELDS if key.startswith("loss")},
+               "wall_seconds": round(time.perf_counter() - started, 2),
+               "validation_score": score, "mask_map": mask_map["mAP"]}
+        rows.append(row)
+        per_class = {name: (value.precision, value.recall)
+                     for name, value in metrics.per_class.items()}
+        extra = {"epoch": epoch + 1, "iteration": iteration, "curve": rows,
+                 "metrics": {name: {"precision": p, "recall": r}
+                             for name, (p, r) in per_class.items()},
+                 "mask_map": mask_map["mAP"], "dataset": arguments["dataset"]}
+        if score > best:
+            best = score
+            SaveCheckpoint(out / "best.pt", model, config, classes, extra)
+            status["best_epoch"] = epoch + 1
+        SaveCheckpoint(out / "last.pt", model, config, classes,
+                       {**extra, "optimizer": optimizer.state_dict(), "best_score": best})
+        _WriteCurve(rows, out)
+        status.update(epochs_done=epoch + 1, best_score=best, last_metrics=extra["metrics"],
+                      last_mask_map=mask_map["mAP"])
+        WriteJsonAtomically(training_path, status)
+        say(f"epoch {epoch + 1}/{epochs}: loss {row['loss']:.3f}, validation F1 {score:.3f}, "
+            f"mask mAP {mask_map['mAP']:.3f}, " + ", ".join(
+                f"{name} P/R {p or 0:.2f}/{r or 0:.2f}" for name, (p, r) in per_class.items())
+            + f" ({row['wall_seconds']:.0f} s)")
+    status["status"] = "done"
+    WriteJsonAtomically(training_path, status)
+    return status

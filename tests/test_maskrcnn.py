@@ -1,0 +1,162 @@
+"""Mask R-CNN: a tiny model overfits a few generated images, resumes exactly, plugs into the
+diagram as a LeafSystem, and refuses corrupt or mismatched checkpoints."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from perception.datasets.coco import LoadCocoSplit
+from perception.datasets.generate import GenerateDataset
+from perception.maskrcnn.checkpoint import CheckpointError, LoadCheckpoint, SaveCheckpoint
+from perception.maskrcnn.config import CONFIGS
+from perception.maskrcnn.model import BuildMaskRcnn
+from perception.maskrcnn.predictor import MaskRcnnPredictor
+from perception.maskrcnn.train import TrainMaskRcnn
+from scrapsort.cli import main
+from scrapsort.scenario import LoadScenario
+
+# Three images of two or three pieces apart; one is the test split.
+SPARSE = ("{dataset: {pieces_per_image: [2, 3], test_fraction: 0.34, settle_time: 0.6, "
+          "spreads: {sparse: 1.0}}}")
+EPOCHS = 60
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("maskrcnn") / "cu-cual"
+    scenario = LoadScenario(name_or_file="cu-cual", overrides=SPARSE)
+    GenerateDataset(scenario, scenario_name="cu-cual", images=3, seed=11, out=out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def trained(dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    # No augmentation: the point is that the network can fit what it is shown.
+    status = TrainMaskRcnn(dataset=dataset, config_name="tiny", out=out, epochs=EPOCHS,
+                           threads=2, augment=False, progress=lambda _: None)
+    return out, status
+
+
+def test_tiny_model_overfits_and_finds_a_known_piece(dataset, trained):
+    out, status = trained
+    assert status["status"] == "done" and status["epochs_done"] == EPOCHS
+    rows = [line.split(",") for line in (out / "curve.csv").read_text().splitlines()]
+    header, rows = rows[0], rows[1:]
+    losses = [float(row[header.index("loss")]) for row in rows]
+    assert len(losses) == EPOCHS and losses[-1] < 0.5 * losses[0]
+    assert (out / "curve.png").stat().st_size > 0
+
+    predictor = MaskRcnnPredictor.Load(out / "last.pt", expected_classes=("Cu", "CuAl"))
+    train = LoadCocoSplit(dataset, "train")
+    found = 0
+    for labeled in train.images:
+        detections = predictor.Predict(labeled.LoadRgb())
+        for instance in labeled.instances:
+            ious = [((d.mask & instance.mask).sum() / (d.mask | instance.mask).sum(),
+                     d.piece_class) for d in detections]
+            best = max(ious, default=(0.0, None))
+            found += int(best[0] >= 0.5 and best[1] == instance.piece_class)
+    assert found >= 2, f"{found} training pieces found with the right class"
+
+
+def test_a_resumed_run_equals_an_uninterrupted_one(dataset, tmp_path):
+    class StopError(Exception):
+        pass
+
+    def StopAfterFirstEpoch(message):
+        if message.startswith("epoch 1/"):
+            raise StopError
+
+    with pytest.raises(StopError):
+        TrainMaskRcnn(dataset=dataset, config_name="tiny", out=tmp_path / "a", epochs=2,
+                      threads=2, progress=StopAfterFirstEpoch)
+    resumed = TrainMaskRcnn(dataset=dataset, config_name="tiny", out=tmp_path / "a", epochs=2,
+                            threads=2, progress=lambda _: None)
+    straight = TrainMaskRcnn(dataset=dataset, config_name="tiny", out=tmp_path / "b", epochs=2,
+                             threads=2, progress=lambda _: None)
+    assert resumed["epochs_done"] == straight["epochs_done"] == 2
+    model_a, *_ = LoadCheckpoint(tmp_path / "a" / "last.pt")
+    model_b, *_ = LoadCheckpoint(tmp_path / "b" / "last.pt")
+    for (name, a), b in zip(model_a.state_dict().items(), model_b.state_dict().values(),
+                            strict=True):
+        assert torch.allclose(a, b, atol=1e-5), name
+    # Other arguments in the same folder are refused.
+    assert main(["train-maskrcnn", "--dataset", str(dataset), "--config", "tiny",
+                 "--out", str(tmp_path / "a"), "--epochs", "3"]) == 2
+
+
+def test_detector_leaf_system_outputs_detections_in_the_diagram(trained):
+    from pydrake.systems.analysis import Simulator
+
+    from diagrams.sorting import MakeSortingDiagram, SetSortingInitialState
+
+    out, _ = trained
+    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(
+        {"num_pieces": 2, "perception": {"detector": "maskrcnn",
+                                         "checkpoint": str(out / "last.pt")}}))
+    setup = MakeSortingDiagram(scenario, None)
+    detector = setup.diagram.GetSubsystemByName("perception")
+    simulator = Simulator(setup.diagram)
+    context = simulator.get_mutable_context()
+    SetSortingInitialState(setup, context, scenario)
+    simulator.AdvanceTo(0.2)  # Settling: nobody asks for an observation yet.
+    assert detector.evaluations == 0
+    detections = detector.GetOutputPort("detections").Eval(
+        detector.GetMyContextFromRoot(context))
+    assert detector.evaluations == 1
+    assert isinstance(detections, list)
+    for detection in detections:
+        assert detection.mask.shape == (480, 640) and detection.piece_class in ("Cu", "CuAl")
+        assert 0.0 <= detection.score <= 1.0
+
+
+def test_corrupt_and_mismatched_checkpoints_are_refused(trained, dataset, tmp_path, capsys):
+    out, _ = trained
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"PK\x03\x04 truncated zip, not a checkpoint")
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    config = CONFIGS["tiny"]
+    wrong_config = tmp_path / "wrong_config.pt"
+    SaveCheckpoint(wrong_config, BuildMaskRcnn(config, 2),
+                   dataclasses.replace(config, fpn_channels=32), ["Cu", "CuAl"])
+    cases = {
+        tmp_path / "missing.pt": "missing",
+        corrupt: "corrupt",
+        foreign: "not a scrapsort Mask R-CNN checkpoint",
+        wrong_config: "do not fit",
+    }
+    for path, message in cases.items():
+        with pytest.raises(CheckpointError, match=message):
+            LoadCheckpoint(path)
+    with pytest.raises(CheckpointError, match="trained for classes"):
+        LoadCheckpoint(out / "last.pt", expected_classes=("Al", "Cu", "brass"))
+    with pytest.raises(CheckpointError, match="holds config 'tiny'"):
+        LoadCheckpoint(out / "last.pt", expected_config="default")
+    # From the command line: one line, exit code 2.
+    code = main(["evaluate", "--model", "maskrcnn", "--dataset", str(dataset),
+                 "--load-model", str(corrupt)])
+    assert code == 2
+    error = capsys.readouterr().err.strip()
+    assert len(error.splitlines()) == 1 and "corrupt" in error
+
+
+def test_half_precision_checkpoint_predicts_like_the_full_one(trained, dataset, tmp_path):
+    out, _ = trained
+    model, config, classes, _ = LoadCheckpoint(out / "last.pt")
+    SaveCheckpoint(tmp_path / "half.pt", model, config, classes, half_precision=True)
+    assert (tmp_path / "half.pt").stat().st_size < 0.6 * (out / "best.pt").stat().st_size
+    full = MaskRcnnPredictor(model, config, classes)
+    half = MaskRcnnPredictor.Load(tmp_path / "half.pt")
+    rgb = LoadCocoSplit(dataset, "train").images[0].LoadRgb()
+    a, b = full.Predict(rgb), half.Predict(rgb)
+    assert [d.piece_class for d in a] == [d.piece_class for d in b]
+    for x, y in zip(a, b, strict=True):
+        assert (x.mask ^ y.mask).sum() <= 0.05 * max(1, x.mask.sum())
+    assert json.loads((out / "training.json").read_text())["classes"] == ["Cu", "CuAl"]
+    assert np.isfinite([d.score for d in a]).all()
