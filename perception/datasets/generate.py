@@ -25,6 +25,7 @@ import tempfile
 from collections.abc import Callable
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import RenderEngineVtkParams
 
@@ -80,8 +81,15 @@ def DatasetClasses(scenario: Scenario) -> tuple[str, ...]:
     return tuple(name for name in PieceClasses.ALL if fractions.get(name, 0.0) > 0.0)
 
 
+# Scenario fields that only steer episodes (perception, policy, motions), not the images.
+_NOT_IMAGING_FIELDS = ("perception", "episode", "oracle", "motion")
+
+
 def _Fingerprint(scenario: Scenario, images: int, seed: int) -> str:
-    text = yaml_dump_typed(scenario) + f"\nimages={images}\nseed={seed}\n"
+    fields = yaml.safe_load(yaml_dump_typed(scenario))
+    for name in _NOT_IMAGING_FIELDS:
+        fields.pop(name, None)
+    text = json.dumps(fields, sort_keys=True) + f"\nimages={images}\nseed={seed}\n"
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
