@@ -264,7 +264,8 @@ def MakeParser() -> argparse.ArgumentParser:
     label.add_argument("--port", type=int, default=8765, help="port (0 picks a free one)")
     label.add_argument("--classes", help="comma-separated class names for a new folder "
                                          "(default: the dataset's, else Cu,CuAl)")
-    label.add_argument("--model", help="a saved colour model (.model.json) to auto-label with")
+    label.add_argument("--model", help="a model to auto-label with: a saved colour model "
+                                       "(.model.json) or a Mask R-CNN checkpoint (.pt)")
     label.set_defaults(handler=_LabelCommand)
     return parser
 

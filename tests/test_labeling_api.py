@@ -333,3 +333,28 @@ def test_polygons_follow_the_model_masks():
         iou = (mask & detection.mask).sum() / (mask | detection.mask).sum()
         assert iou > 0.95 and instance.piece_class == detection.piece_class
         assert not instance.verified and instance.source == "auto:test"
+
+
+def test_a_mask_rcnn_job_trains_from_the_verified_images_and_auto_labels(served):
+    client, truths, data_dir = served
+    for name in ("000000.png", "000001.png", "000002.png"):
+        assert client.Request("PUT", f"/api/labels/{name}",
+                              {"revision": 0, "instances": _Instances(truths[name])})[0] == 200
+    for bad in (0, 2.5, "3", True):
+        status, error = client.Request("POST", "/api/jobs", {"kind": "maskrcnn", "epochs": bad})
+        assert status == 409 and "epochs" in error["error"]
+    status, error = client.Request("POST", "/api/jobs", {"kind": "color", "epochs": 3})
+    assert status == 409 and "epochs" in error["error"]
+    status, job = client.Request("POST", "/api/jobs", {"kind": "maskrcnn", "epochs": 3})
+    assert status == 200 and job["epochs"] == 3
+    job = _WaitForJob(client, job["id"], timeout=600)
+    assert job["status"] == "done", job
+    assert set(job["metrics"]["per_class"]) == {"Cu", "CuAl"}
+    curve = data_dir / "labels" / "jobs" / job["id"] / "maskrcnn" / "curve.csv"
+    assert len(curve.read_text().splitlines()) == 1 + 3  # Header and one row an epoch.
+    status, body = client.Request("POST", f"/api/jobs/{job['id']}/promote", {})
+    assert status == 200 and body["active_model"]["model_file"].endswith("best.pt")
+    status, body = client.Request("POST", "/api/autolabel/000003.png", {})
+    assert status == 200 and "maskrcnn" in body["model"]
+    for instance in body["instances"]:
+        assert instance["class"] in ("Cu", "CuAl") and not instance["verified"]

@@ -6,8 +6,9 @@ goes, and any server started later reads it back. The process runs in its own se
 outlives the server that started it; a job whose process is gone without finishing is marked
 failed. ``labels/active_model.json`` names the model that auto-labeling uses.
 
-The job fits one of the colour models (perception/color) on the verified images and scores it
-on held-out verified images; Mask R-CNN joins JOB_KINDS when its trainer exists.
+The job fits one of the colour models (perception/color), or trains Mask R-CNN (the
+``default`` configuration, from scratch), on the verified images and scores the model on
+held-out verified images.
 """
 
 import json
@@ -24,14 +25,27 @@ import zlib
 import numpy as np
 
 from perception.color.models import COLOR_MODELS, FitColorModel, LoadColorModel
-from perception.datasets.coco import LoadCocoFile, WriteJsonAtomically
+from perception.datasets.coco import (
+    MANIFEST_FILE_NAME,
+    MANIFEST_FORMAT,
+    MANIFEST_VERSION,
+    LoadCocoFile,
+    WriteJsonAtomically,
+)
 from perception.evaluation.run import Evaluate
 from scrapsort.labeling.store import LabelError, LabelStore, UtcNow
 
-JOB_KINDS = tuple(COLOR_MODELS)
+MASK_RCNN = "maskrcnn"
+JOB_KINDS = (*COLOR_MODELS, MASK_RCNN)
 JOB_FILE_NAME = "job.json"
 ACTIVE_MODEL_FILE_NAME = "active_model.json"
-MODEL_FILE_NAME = "model.model.json"
+COLOR_MODEL_FILE_NAME = "model.model.json"
+MASK_RCNN_RUN_DIR = "maskrcnn"
+# Mask R-CNN configuration of a job started from the page, and its epochs unless the request
+# names them (at most MASK_RCNN_MAX_EPOCHS).
+MASK_RCNN_JOB_CONFIG = "default"
+MASK_RCNN_JOB_EPOCHS = 40
+MASK_RCNN_MAX_EPOCHS = 1000
 MINIMUM_VERIFIED_IMAGES = 2
 # Share of the verified images held out to score the trained model (at least one image).
 VALIDATION_FRACTION = 0.2
@@ -40,6 +54,22 @@ QUEUED, RUNNING, DONE, FAILED = "queued", "running", "done", "failed"
 
 class JobError(LabelError):
     """A job request that cannot be carried out."""
+
+
+def ModelFile(job_folder: pathlib.Path, kind: str) -> pathlib.Path:
+    """Where a finished job of ``kind`` leaves its model."""
+    if kind == MASK_RCNN:
+        return job_folder / MASK_RCNN_RUN_DIR / "best.pt"
+    return job_folder / COLOR_MODEL_FILE_NAME
+
+
+def LoadModel(path: pathlib.Path, classes: tuple[str, ...]):
+    """A saved colour model or Mask R-CNN checkpoint, checked against the classes."""
+    if path.suffix == ".pt":
+        from perception.maskrcnn.predictor import MaskRcnnPredictor
+
+        return MaskRcnnPredictor.Load(path, expected_classes=classes)
+    return LoadColorModel(path, expected_classes=classes)
 
 
 def _ProcessAlive(pid: int | None) -> bool:
@@ -99,10 +129,21 @@ class JobManager:
                 jobs.append(self.Get(folder.name))
         return jobs
 
-    def Schedule(self, kind: str) -> dict:
-        """Starts a job that trains ``kind`` on the verified images now saved."""
+    def Schedule(self, kind: str, epochs: int | None = None) -> dict:
+        """Starts a job that trains ``kind`` on the verified images now saved.
+
+        ``epochs`` applies to Mask R-CNN only (default MASK_RCNN_JOB_EPOCHS).
+        """
         if kind not in JOB_KINDS:
             raise JobError(f"unknown model kind {kind!r} (available: {', '.join(JOB_KINDS)})")
+        if epochs is not None and kind != MASK_RCNN:
+            raise JobError(f"epochs apply to {MASK_RCNN} jobs only, not {kind!r}")
+        if kind == MASK_RCNN:
+            epochs = MASK_RCNN_JOB_EPOCHS if epochs is None else epochs
+            if (isinstance(epochs, bool) or not isinstance(epochs, int)
+                    or not 1 <= epochs <= MASK_RCNN_MAX_EPOCHS):
+                raise JobError(f"epochs must be a whole number from 1 to "
+                               f"{MASK_RCNN_MAX_EPOCHS}, not {epochs!r}")
         verified = self.store.VerifiedImages()
         if len(verified) < MINIMUM_VERIFIED_IMAGES:
             raise JobError(f"training needs at least {MINIMUM_VERIFIED_IMAGES} verified images, "
@@ -116,7 +157,8 @@ class JobManager:
                    "finished_at": None, "pid": None,
                    # The same verified images give the same split and the same model.
                    "seed": zlib.crc32(" ".join(labels.image for labels in verified).encode()),
-                   "images": [labels.image for labels in verified], "metrics": None}
+                   "images": [labels.image for labels in verified], "metrics": None,
+                   "epochs": epochs}
             WriteJsonAtomically(folder / JOB_FILE_NAME, job)
             with open(folder / "log.txt", "ab") as log:
                 child = subprocess.Popen(
@@ -142,8 +184,8 @@ class JobManager:
         if job.get("status") != DONE:
             raise JobError(f"job {job_id} is {job.get('status')}, only a finished job's model "
                            "can be used")
-        model_path = self.jobs_dir / job_id / MODEL_FILE_NAME
-        LoadColorModel(model_path, expected_classes=self.store.classes)  # Still loadable.
+        model_path = ModelFile(self.jobs_dir / job_id, job["kind"])
+        LoadModel(model_path, self.store.classes)  # Still loadable.
         active = {"job_id": job_id, "kind": job["kind"], "metrics": job.get("metrics"),
                   "model_file": str(model_path.relative_to(self.store.data_dir)),
                   "promoted_at": UtcNow()}
@@ -166,6 +208,29 @@ def _Split(names: list[str], seed: int) -> tuple[list[str], list[str]]:
     return sorted(set(names) - set(validation)), validation
 
 
+def _TrainMaskRcnn(folder: pathlib.Path, classes: tuple[str, ...], job: dict):
+    """Trains Mask R-CNN on the job's split (the job folder doubles as its dataset)."""
+    from perception.maskrcnn.predictor import MaskRcnnPredictor
+    from perception.maskrcnn.train import TrainMaskRcnn
+
+    (folder / "test.json").write_text((folder / "validation.json").read_text())
+    WriteJsonAtomically(folder / MANIFEST_FILE_NAME, {
+        "format": MANIFEST_FORMAT, "version": MANIFEST_VERSION, "complete": True,
+        "classes": list(classes), "fingerprint": f"labels-{job['id']}", "seed": job["seed"],
+        "scenario": "labels"})
+
+    def Progress(message: str) -> None:
+        if message.startswith("epoch "):
+            done, total = message.split()[1].rstrip(":").split("/")
+            _UpdateJob(folder, stage=message.split(",")[0] + f" ({message.split(', ')[1]})",
+                       progress=0.2 + 0.6 * int(done) / int(total))
+
+    TrainMaskRcnn(dataset=folder, config_name=MASK_RCNN_JOB_CONFIG,
+                  out=folder / MASK_RCNN_RUN_DIR, epochs=job["epochs"],
+                  seed=job["seed"] % 2**31, progress=Progress)
+    return MaskRcnnPredictor.Load(ModelFile(folder, MASK_RCNN), expected_classes=classes)
+
+
 def RunJob(data_dir: pathlib.Path, job_id: str) -> None:
     """The job process: fit the model on the job's images, score it, save it."""
     store = LabelStore(data_dir)
@@ -185,8 +250,11 @@ def RunJob(data_dir: pathlib.Path, job_id: str) -> None:
         validation = LoadCocoFile(folder / "validation.json", store.classes)
         _UpdateJob(folder, stage=f"fitting {job['kind']}", progress=0.2,
                    train_images=len(train_names), validation_images=len(validation_names))
-        model = FitColorModel(job["kind"], train, seed=job["seed"])
-        model.Save(folder / MODEL_FILE_NAME)
+        if job["kind"] == MASK_RCNN:
+            model = _TrainMaskRcnn(folder, store.classes, job)
+        else:
+            model = FitColorModel(job["kind"], train, seed=job["seed"])
+            model.Save(folder / COLOR_MODEL_FILE_NAME)
         _UpdateJob(folder, stage="scoring on held-out images", progress=0.8)
         metrics, mask_map, seconds = Evaluate(model, validation)
         summary = {"per_class": {name: {"precision": value.precision, "recall": value.recall,

@@ -12,10 +12,15 @@ import pathlib
 import threading
 import urllib.parse
 
-from perception.color.models import LoadColorModel
 from perception.datasets.coco import WriteJsonAtomically
 from scrapsort.labeling.autolabel import DetectionsToInstances
-from scrapsort.labeling.jobs import ACTIVE_MODEL_FILE_NAME, JOB_KINDS, JobError, JobManager
+from scrapsort.labeling.jobs import (
+    ACTIVE_MODEL_FILE_NAME,
+    JOB_KINDS,
+    JobError,
+    JobManager,
+    LoadModel,
+)
 from scrapsort.labeling.store import LabelError, LabelStore, RevisionConflictError, UtcNow
 
 STATIC_DIR = pathlib.Path(__file__).parent / "static"
@@ -44,9 +49,9 @@ class LabelingApp:
         self._model_cache: tuple[str, object] | None = None
         if model_file is not None:
             model_file = pathlib.Path(model_file).resolve()
-            LoadColorModel(model_file, expected_classes=store.classes)  # Fail now, not later.
+            LoadModel(model_file, store.classes)  # Fail now, not later.
             WriteJsonAtomically(store.labels_dir / ACTIVE_MODEL_FILE_NAME, {
-                "job_id": None, "kind": "file", "model_file": str(model_file),
+                "job_id": None, "kind": model_file.name, "model_file": str(model_file),
                 "metrics": None, "promoted_at": UtcNow()})
 
     def State(self) -> dict:
@@ -64,7 +69,7 @@ class LabelingApp:
         key = f"{path}:{path.stat().st_mtime if path.exists() else 0}"
         with self._model_lock:
             if self._model_cache is None or self._model_cache[0] != key:
-                model = LoadColorModel(path, expected_classes=self.store.classes)
+                model = LoadModel(path, self.store.classes)
                 self._model_cache = (key, model)
             name = active["kind"] if active.get("job_id") is None else (
                 f"{active['kind']} (job {active['job_id']})")
@@ -180,7 +185,9 @@ class Handler(http.server.BaseHTTPRequestHandler):
             case "GET", ["api", "jobs", job_id]:
                 self._SendJson(200, app.jobs.Get(job_id))
             case "POST", ["api", "jobs"]:
-                self._SendJson(200, app.jobs.Schedule(self._Json().get("kind")))
+                request = self._Json()
+                self._SendJson(200, app.jobs.Schedule(request.get("kind"),
+                                                      request.get("epochs")))
             case "POST", ["api", "jobs", job_id, "promote"]:
                 self._Body(MAX_JSON_BYTES)
                 self._SendJson(200, {"active_model": app.jobs.Promote(job_id)})

@@ -1784,6 +1784,7 @@
       btnNext: $('btn-next'),
       btnTrain: $('btn-train'),
       jobKind: $('job-kind'),
+      jobEpochs: $('job-epochs'),
       jobList: $('job-list'),
       jobsEmpty: $('jobs-empty'),
       jobsNote: $('jobs-note'),
@@ -1803,6 +1804,7 @@
     dom.btnPrev.addEventListener('click', () => openRelative(-1));
     dom.btnNext.addEventListener('click', () => openRelative(1));
     dom.btnTrain.addEventListener('click', train);
+    dom.jobKind.addEventListener('change', updateUI);
     dom.upload.addEventListener('change', () => uploadFiles(Array.from(dom.upload.files || [])));
     dom.imageList.addEventListener('click', (e) => {
       const li = e.target.closest('.image-item');
