@@ -27,10 +27,13 @@ from perception.ground_truth import GroundTruthDetector
 from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
 from perception.predictor_system import PredictorDetector
 from planning.differential_ik import MakeControlPlant, MakeDifferentialIk, TcpPose
+from planning.gn.checkpoint import LoadCheckpoint
 from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.planner import Planner
 from planning.policies.base import Policy, WorkspaceBounds
+from planning.policies.heuristic import HeuristicPolicy
 from planning.policies.oracle import OraclePolicy
+from planning.policies.push_grasp import PushGraspPolicy
 from planning.policies.scripted import ScriptedPolicy
 from planning.policy_system import PolicySystem
 from planning.primitives import PrimitiveGeometry
@@ -61,9 +64,19 @@ def MakePolicy(scenario: Scenario) -> Policy:
     name = scenario.episode.policy
     if name == "oracle":
         return OraclePolicy(scenario.oracle, scenario.motion)
+    if name == "gn":
+        if not scenario.episode.gn_checkpoint:
+            raise UserInputError("policy 'gn' needs a Grasp Network checkpoint: set "
+                                 "episode.gn_checkpoint")
+        network, _ = LoadCheckpoint(pathlib.Path(scenario.episode.gn_checkpoint),
+                                    expected_classes=tuple(b.piece_class for b in scenario.bins))
+        return PushGraspPolicy(network, scenario.episode.push_grasp, scenario.motion)
+    if name == "heuristic":
+        return HeuristicPolicy(scenario.oracle, scenario.motion)
     if name == "scripted":
         return ScriptedPolicy(scenario.episode.script)
-    raise UserInputError(f"unknown policy '{name}' (available: oracle, scripted)")
+    raise UserInputError(f"unknown policy '{name}' (available: oracle, gn, heuristic, "
+                         "scripted)")
 
 
 def GenerateScenarioPieces(scenario: Scenario,
@@ -145,6 +158,8 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
                     policy_system.GetInputPort("detections"))
     builder.Connect(station.GetOutputPort("camera.depth_image"),
                     policy_system.GetInputPort("depth_image"))
+    builder.Connect(station.GetOutputPort("camera.rgb_image"),
+                    policy_system.GetInputPort("rgb_image"))
 
     control_plant = MakeControlPlant(scenario)
     gripper = plant.GetModelInstanceByName("robotiq_2f85")

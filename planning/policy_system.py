@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.sensors import ImageDepth32F
+from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
 from perception.camera_geometry import CameraModel
 from planning.policies.base import Observation, Policy, WorkspaceBounds
@@ -30,6 +30,8 @@ class PolicySystem(LeafSystem):
         detections: list[Detection].
         depth_image: ImageDepth32F.
         request: PolicyRequest from the planner.
+        rgb_image: ImageRgba8U, optional: used only if connected (the observation's
+            rgb_image is None otherwise).
     Output ports:
         action: GraspAction, PushAction or None.
     """
@@ -48,6 +50,9 @@ class PolicySystem(LeafSystem):
         self._request = self.DeclareAbstractInputPort(
             "request", AbstractValue.Make(PolicyRequest(0, False))
         )
+        self._rgb = self.DeclareAbstractInputPort(
+            "rgb_image", AbstractValue.Make(ImageRgba8U())
+        )
         self.DeclareAbstractOutputPort(
             "action", lambda: AbstractValue.Make(object()), self._CalcAction
         )
@@ -55,6 +60,9 @@ class PolicySystem(LeafSystem):
     def _CalcAction(self, context, output) -> None:
         request: PolicyRequest = self._request.Eval(context)
         depth = self._depth.Eval(context)
+        rgb_image = None
+        if self._rgb.HasValue(context):
+            rgb_image = np.array(self._rgb.Eval(context).data[:, :, :3], copy=True)
         observation = Observation(
             detections=self._detections.Eval(context),
             depth_image=np.array(depth.data, copy=True),
@@ -62,6 +70,7 @@ class PolicySystem(LeafSystem):
             workspace=self._workspace,
             action_index=request.action_index,
             last_grasp_failed=request.last_grasp_failed,
+            rgb_image=rgb_image,
         )
         rng = np.random.default_rng([self._random_seed, 3, request.action_index])
         output.set_value(self._policy(observation, rng))

@@ -17,6 +17,7 @@ import time
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 
+from diagrams.sleeping import MakePieceSleeper
 from diagrams.sorting import (
     MakeSortingDiagram,
     SetSortingInitialState,
@@ -61,6 +62,8 @@ class EpisodeSummary:
     bin_contents: dict[str, dict[str, int]] = dataclasses.field(default_factory=dict)
     # Pieces of each class in the episode.
     pieces_per_class: dict[str, int] = dataclasses.field(default_factory=dict)
+    # Mean share of the pieces asleep (diagrams/sleeping.py), None with sleeping off.
+    sleeping_fraction: float | None = None
 
 
 def _WriteAtomically(path: pathlib.Path, text: str) -> None:
@@ -113,12 +116,22 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
     simulator.set_monitor(annotator)
     wall_start = time.perf_counter()
     simulator.Initialize()
+    sleeper = None
+    if scenario.sleep.enabled:
+        sleeper = MakePieceSleeper(
+            setup.plant, setup.station.GetSubsystemByName("scene_graph"),
+            [piece.body_index for piece in setup.tracked_pieces], scenario.sleep)
     written = 0
     journal_path = out_dir / "episode.jsonl"
     with journal_path.open("w") as journal:
         while True:
             target = context.get_time() + PROGRESS_INTERVAL
-            simulator.AdvanceTo(target)
+            if sleeper is None:
+                simulator.AdvanceTo(target)
+            while context.get_time() < target and sleeper is not None:
+                simulator.AdvanceTo(min(target, context.get_time()
+                                        + scenario.sleep.check_interval))
+                sleeper.Update(context)
             state = setup.planner.GetPlannerState(planner_context)
             for record in state.records[written:]:
                 entry = dataclasses.asdict(record)
@@ -147,6 +160,9 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
     locations = [regions.Locate(p) for p in positions]
     summary = _Summarize(scenario, state.records, setup.tracked_pieces, locations,
                          end_reason, sim_time, wall_time)
+    if sleeper is not None:
+        summary = dataclasses.replace(
+            summary, sleeping_fraction=round(sleeper.Statistics().sleeping_fraction, 3))
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()

@@ -163,6 +163,20 @@ class OracleConfig:
 
 
 @dataclasses.dataclass
+class PushGraspConfig:
+    # Alg. 2 of the paper: push when the Grasp Network's best grasp confidence is below
+    # ``push_below_confidence``, or below ``push_below_confidence_after_failure`` when the last
+    # grasp failed; grasp otherwise.
+    push_below_confidence: float = 0.6
+    push_below_confidence_after_failure: float = 0.8
+    # Contact points sampled uniformly on the pieces' boundaries as push candidates; one of
+    # those that fit in the tray is chosen at random.
+    push_candidates: int = 32
+    # Minimum mask area, pixels, of a detection that counts as a piece.
+    minimum_mask_pixels: int = 30
+
+
+@dataclasses.dataclass
 class ScriptedAction:
     # "grasp" or "push".
     type: str = "grasp"
@@ -176,11 +190,17 @@ class ScriptedAction:
 
 @dataclasses.dataclass
 class EpisodeConfig:
-    # Policy: "oracle" (ground-truth label image) or "scripted" (the actions of ``script``, in
-    # order, for scenes built to cause one outcome); later issues add "gn" and "heuristic".
+    # Policy: "oracle" (geometric choices on the detections), "gn" (the Grasp Network's
+    # push-grasp policy, Alg. 2, with ``gn_checkpoint``), "heuristic" (the paper's engineered
+    # baseline: random pushes, grasps of isolated pieces only) or "scripted" (the actions of
+    # ``script``, in order, for scenes built to cause one outcome).
     policy: str = "oracle"
     # The actions of the "scripted" policy.
     script: list[ScriptedAction] = dataclasses.field(default_factory=list)
+    # The Grasp Network checkpoint of the "gn" policy.
+    gn_checkpoint: str = ""
+    # The "gn" policy's choice between pushing and grasping.
+    push_grasp: PushGraspConfig = dataclasses.field(default_factory=PushGraspConfig)
     # The episode stops after this many actions or this much simulated time, s.
     max_actions: int = 60
     max_sim_time: float = 600.0
@@ -202,6 +222,27 @@ class PerceptionConfig:
     detector: str = "ground_truth"
     # The Mask R-CNN checkpoint for "maskrcnn"; empty: the shipped default.
     checkpoint: str = ""
+
+
+@dataclasses.dataclass
+class SleepConfig:
+    # Resting pieces far from the tools sleep: their floating body is locked (removed from the
+    # dynamics) and their contacts with the static workspace and other sleepers are filtered,
+    # until a tool or a moving piece comes near (diagrams/sleeping.py). Off: every piece is
+    # simulated at every step.
+    enabled: bool = True
+    # A piece slower than these (m/s, rad/s) for ``still_time`` s may sleep.
+    linear_speed: float = 0.005
+    angular_speed: float = 0.1
+    still_time: float = 0.2
+    # A sleeper wakes when the gap between its bounding sphere and a tool's (a finger, the
+    # brush) is under ``tool_distance``, or under ``piece_distance`` from an awake piece's that
+    # moves faster than ``linear_speed``, m. The tool margin must exceed how far a tool moves
+    # in ``check_interval``.
+    tool_distance: float = 0.04
+    piece_distance: float = 0.01
+    # How often the episode runner revisits who sleeps, s of simulated time.
+    check_interval: float = 0.02
 
 
 @dataclasses.dataclass
@@ -238,6 +279,7 @@ class Scenario:
     pile: PileConfig = dataclasses.field(default_factory=PileConfig)
     motion: MotionConfig = dataclasses.field(default_factory=MotionConfig)
     oracle: OracleConfig = dataclasses.field(default_factory=OracleConfig)
+    sleep: SleepConfig = dataclasses.field(default_factory=SleepConfig)
     perception: PerceptionConfig = dataclasses.field(default_factory=PerceptionConfig)
     episode: EpisodeConfig = dataclasses.field(default_factory=EpisodeConfig)
     # Synthetic image datasets (``scrapsort dataset``): counts, spreads, randomization.
@@ -353,8 +395,18 @@ def ValidateScenario(scenario: Scenario) -> None:
         if action.type not in ("grasp", "push"):
             raise UserInputError(f"episode.script: action type '{action.type}' is not 'grasp' "
                                  "or 'push'")
+    for name in ("push_below_confidence", "push_below_confidence_after_failure"):
+        if not 0.0 <= getattr(scenario.episode.push_grasp, name) <= 1.0:
+            raise UserInputError(f"episode.push_grasp.{name} must be within 0 to 1")
+    if scenario.episode.push_grasp.push_candidates < 1:
+        raise UserInputError("episode.push_grasp.push_candidates must be at least 1")
     if scenario.episode.max_actions < 1:
         raise UserInputError("episode.max_actions must be at least 1")
+    sleep = scenario.sleep
+    for name in ("linear_speed", "angular_speed", "still_time", "tool_distance",
+                 "piece_distance", "check_interval"):
+        if not getattr(sleep, name) > 0:
+            raise UserInputError(f"sleep.{name} must be positive, got {getattr(sleep, name)}")
     if not 20.0 <= scenario.gripper.grip_force <= 235.0:
         raise UserInputError("gripper.grip_force must be within the 2F-85's 20 to 235 N")
     if len(scenario.arm.home_positions) != 6:

@@ -82,7 +82,7 @@ def DatasetClasses(scenario: Scenario) -> tuple[str, ...]:
 
 
 # Scenario fields that only steer episodes (perception, policy, motions), not the images.
-_NOT_IMAGING_FIELDS = ("perception", "episode", "oracle", "motion")
+_NOT_IMAGING_FIELDS = ("perception", "episode", "oracle", "motion", "sleep")
 
 
 def _Fingerprint(scenario: Scenario, images: int, seed: int) -> str:

@@ -34,6 +34,7 @@ class Observation:
         workspace: The tray bounds.
         action_index: How many actions the episode has taken so far.
         last_grasp_failed: Whether the previous grasp earned no reward.
+        rgb_image: The colour image (height x width x 3, uint8), if the policy is given one.
     """
 
     detections: list[Detection]
@@ -42,6 +43,7 @@ class Observation:
     workspace: WorkspaceBounds
     action_index: int
     last_grasp_failed: bool
+    rgb_image: np.ndarray | None = None
 
 
 class Policy(Protocol):

@@ -1,0 +1,114 @@
+"""The paper's engineered push-grasp baseline (the Remark of Sec. V-C).
+
+It does not learn: it grasps a piece only when the piece is isolated (no other piece within
+OracleConfig.isolation_clearance) and the open pads have room around it, closing across the
+piece's principal axis at its centroid; otherwise it pushes at random, from a uniformly chosen
+point on the pieces' boundaries in a uniformly random direction, trying again until the push
+fits in the tray.
+"""
+
+import numpy as np
+
+from planning.actions import Action, GraspAction, PushAction
+from planning.policies.base import Observation
+from planning.policies.oracle import PAD_HALF_LENGTH, PAD_THICKNESS
+from planning.policies.piece_geometry import (
+    LocalMajorAxisAngle,
+    NearestOtherDistances,
+    PointsInRectangle,
+    SeenPiece,
+    SeePieces,
+)
+from planning.policies.push_sampling import (
+    BoundaryPoints,
+    PushFits,
+    PushFromContact,
+    PushTowardWorkspaceCenter,
+)
+from scrapsort.scenario import MotionConfig, OracleConfig
+
+# Free margin beyond a pad's ends (along the pad) that no other piece may enter, m.
+PAD_END_MARGIN = 0.003
+# The piece under the pads must be narrower than the opening by this much, m.
+OPENING_MARGIN = 0.008
+# Margin between a pad's centre and the tray walls, m.
+PAD_WALL_MARGIN = 0.008
+# Random pushes drawn before giving up on finding one that fits.
+RANDOM_PUSH_TRIES = 100
+
+
+class HeuristicPolicy:
+    """Grasp isolated pieces with room for the pads; otherwise push at random."""
+
+    def __init__(self, oracle: OracleConfig, motion: MotionConfig):
+        self._oracle = oracle
+        self._motion = motion
+
+    def __call__(self, observation: Observation, rng: np.random.Generator) -> Action | None:
+        detections = [d for d in observation.detections
+                      if d.area >= self._oracle.minimum_mask_pixels]
+        pieces = [piece for piece in SeePieces(detections, observation.depth_image,
+                                               observation.camera)
+                  if observation.workspace.Contains(piece.centroid_xy)[0]]
+        if not pieces:
+            return None
+        grasp = self._IsolatedGrasp(pieces, observation)
+        if grasp is not None:
+            return grasp
+        return self._RandomPush(pieces, observation, rng)
+
+    def _IsolatedGrasp(self, pieces: list[SeenPiece],
+                       observation: Observation) -> GraspAction | None:
+        """A grasp of the clearest isolated piece whose pads have room, or None."""
+        clearances = NearestOtherDistances(pieces)
+        for index in np.argsort(-clearances, kind="stable"):
+            if clearances[index] < self._oracle.isolation_clearance:
+                break
+            piece = pieces[index]
+            others = [other.xy for i, other in enumerate(pieces) if i != index]
+            others_xy = np.vstack(others) if others else np.zeros((0, 2))
+            center = piece.centroid_xy
+            major = LocalMajorAxisAngle(piece.xy, center, radius=np.inf)
+            theta = float(np.arctan2(np.cos(major), -np.sin(major)))  # major + pi / 2.
+            if self._PadsHaveRoom(piece, others_xy, center, theta, observation):
+                return GraspAction(x=float(center[0]), y=float(center[1]), theta=theta,
+                                   target_bin=piece.detection.piece_class, confidence=1.0)
+        return None
+
+    def _PadsHaveRoom(self, piece: SeenPiece, others_xy: np.ndarray, center: np.ndarray,
+                      theta: float, observation: Observation) -> bool:
+        """Whether pads closing across theta at center land on free floor inside the tray.
+
+        No other piece may lie in the open pads' swept path, the piece must lie under the
+        closing line (a bent piece's centroid may be off it) and fit between the open pads.
+        """
+        opening = self._motion.pregrasp_opening
+        swept_half_length = opening / 2 + PAD_THICKNESS
+        if PointsInRectangle(others_xy, center, theta, swept_half_length,
+                             PAD_HALF_LENGTH + PAD_END_MARGIN).any():
+            return False
+        closing = np.array([np.cos(theta), np.sin(theta)])
+        under = PointsInRectangle(piece.xy, center, theta, swept_half_length, PAD_HALF_LENGTH)
+        if not under.any():
+            return False
+        offsets = (piece.xy[under] - center) @ closing
+        if np.max(np.abs(offsets)) > opening / 2 - OPENING_MARGIN:
+            return False
+        pad_centers = [center + side * (opening / 2 + PAD_THICKNESS / 2) * closing
+                       for side in (-1.0, 1.0)]
+        return all(observation.workspace.Contains(pad, margin=PAD_WALL_MARGIN)[0]
+                   for pad in pad_centers)
+
+    def _RandomPush(self, pieces: list[SeenPiece], observation: Observation,
+                    rng: np.random.Generator) -> PushAction:
+        """A push from a uniform boundary point in a uniform direction that fits the tray."""
+        boundary = np.vstack([BoundaryPoints(piece, observation.depth_image, observation.camera)
+                              for piece in pieces])
+        all_xy = np.vstack([piece.xy for piece in pieces])
+        if len(boundary):
+            for _ in range(RANDOM_PUSH_TRIES):
+                contact = boundary[int(rng.integers(len(boundary)))]
+                push = PushFromContact(contact, float(rng.uniform(0.0, 2 * np.pi)))
+                if PushFits(push, all_xy, observation.workspace, self._motion):
+                    return push
+        return PushTowardWorkspaceCenter(pieces, observation.workspace, rng)

@@ -1,0 +1,109 @@
+"""The learned push-grasp policy of the paper's Alg. 2.
+
+1. (x, y, theta), r_hat <- GN(I_RGB, I_D, C): the Grasp Network's best grasp on the heightmap.
+2. If r_hat < 0.6, or r_hat < 0.8 and the last grasp failed (both thresholds from
+   PushGraspConfig): push. Candidates are contact points sampled uniformly on the pieces'
+   boundaries (mask boundary pixels projected to the world), each pushing towards its piece's
+   centre; one of those that fit in the tray (the brush lands on free floor, the sweep ends
+   inside) is chosen at random, or one of all of them if none fits.
+3. Otherwise grasp at (x, y, theta) and carry the piece to the bin of the class of the mask
+   under (x, y); where no mask is under the point (the network may aim between pieces), the
+   class of the nearest heightmap cell that shows one.
+"""
+
+from typing import Protocol
+
+import numpy as np
+
+from planning.actions import Action, GraspAction, PushAction
+from planning.gn.config import GraspNetworkConfig
+from planning.gn.heightmap import Heightmap, HeightmapFromObservation
+from planning.gn.network import GraspPrediction
+from planning.policies.base import Observation
+from planning.policies.piece_geometry import SeenPiece, SeePieces
+from planning.policies.push_sampling import (
+    BoundaryPoints,
+    PushFits,
+    PushFromContact,
+    PushTowardWorkspaceCenter,
+)
+from scrapsort.scenario import MotionConfig, PushGraspConfig
+
+# A contact point nearer its piece's centre than this has no push direction, m.
+MINIMUM_CONTACT_TO_CENTER = 1e-4
+
+
+class GraspPredictor(Protocol):
+    """What the policy needs of a Grasp Network (GraspNetwork, or a stand-in in tests)."""
+
+    config: GraspNetworkConfig
+    classes: tuple[str, ...]
+
+    def Predict(self, heightmap: Heightmap) -> GraspPrediction: ...
+
+
+def ChoosesPush(confidence: float, last_grasp_failed: bool, config: PushGraspConfig) -> bool:
+    """Alg. 2, line 2: whether to push rather than grasp."""
+    return (confidence < config.push_below_confidence
+            or (last_grasp_failed and confidence < config.push_below_confidence_after_failure))
+
+
+class PushGraspPolicy:
+    """Alg. 2: the Grasp Network's grasp when it is confident enough, else a sampled push."""
+
+    def __init__(self, network: GraspPredictor, config: PushGraspConfig, motion: MotionConfig):
+        self._network = network
+        self._config = config
+        self._motion = motion
+
+    def __call__(self, observation: Observation, rng: np.random.Generator) -> Action | None:
+        detections = [d for d in observation.detections
+                      if d.area >= self._config.minimum_mask_pixels]
+        pieces = [piece for piece in SeePieces(detections, observation.depth_image,
+                                               observation.camera)
+                  if observation.workspace.Contains(piece.centroid_xy)[0]]
+        if not pieces:
+            return None
+        network_config = self._network.config
+        heightmap = HeightmapFromObservation(
+            observation, self._network.classes, network_config.heightmap_size,
+            network_config.pixel_size)
+        prediction = self._network.Predict(heightmap)
+        if ChoosesPush(prediction.confidence, observation.last_grasp_failed, self._config):
+            return self.SamplePush(pieces, observation, rng)
+        point = np.array([prediction.x, prediction.y])
+        target_bin = heightmap.ClassAt(point)
+        if target_bin is None:
+            # The heightmap shows no detection of the network's classes: fall back to the
+            # class of the piece nearest the point.
+            nearest = min(pieces, key=lambda piece: float(
+                np.min(np.linalg.norm(piece.xy - point, axis=1))))
+            target_bin = nearest.detection.piece_class
+        return GraspAction(x=prediction.x, y=prediction.y, theta=prediction.theta,
+                           target_bin=target_bin, confidence=prediction.confidence)
+
+    def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
+                   rng: np.random.Generator) -> PushAction:
+        """Alg. 2's SAMPLEPUSH: from a random boundary point towards its piece's centre."""
+        contacts, centers = [], []
+        for piece in pieces:
+            boundary = BoundaryPoints(piece, observation.depth_image, observation.camera)
+            distances = np.linalg.norm(boundary - piece.centroid_xy, axis=1)
+            far = distances > MINIMUM_CONTACT_TO_CENTER
+            contacts.append(boundary[far])
+            centers.append(np.repeat(piece.centroid_xy[None], int(far.sum()), axis=0))
+        contacts, centers = np.vstack(contacts), np.vstack(centers)
+        if len(contacts) == 0:
+            return PushTowardWorkspaceCenter(pieces, observation.workspace, rng)
+        all_xy = np.vstack([piece.xy for piece in pieces])
+        chosen = rng.choice(len(contacts), size=min(self._config.push_candidates,
+                                                    len(contacts)), replace=False)
+        candidates = []
+        for index in chosen:
+            direction = centers[index] - contacts[index]
+            candidates.append(PushFromContact(contacts[index],
+                                              float(np.arctan2(direction[1], direction[0]))))
+        fitting = [push for push in candidates
+                   if PushFits(push, all_xy, observation.workspace, self._motion)]
+        pool = fitting or candidates
+        return pool[int(rng.integers(len(pool)))]
