@@ -6,6 +6,7 @@ builders), so images look like what the station's camera sees; the arm is left o
 stays outside the camera's view and would only cost simulation time.
 """
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -67,7 +68,9 @@ def RenderSettledScene(
         settle_speed: Every piece slower than this (linear speed, m/s) counts as settled.
     """
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    plant_config = copy.copy(scenario.plant_config)
+    plant_config.time_step = scenario.dataset.time_step
+    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
     parser = Parser(plant)
     AddScrapsortPackage(parser)
     layout = StationLayoutFromScenario(scenario)

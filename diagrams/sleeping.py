@@ -212,6 +212,18 @@ class PieceSleeper:
         self._checks += 1
         self._asleep_sum += int(self._asleep[:self._num_pieces].sum())
 
+    def WakeAll(self, root_context) -> None:
+        """Unlocks every sleeper and restores all its contacts."""
+        if not self._asleep.any():
+            return
+        plant_context = self._plant.GetMyMutableContextFromRoot(root_context)
+        for index in np.flatnonzero(self._asleep):
+            self._pieces[index].Unlock(plant_context)
+            self._wake_ups += 1
+        self._asleep[:] = False
+        self._still_since[:] = np.nan
+        self._UpdateFilter(root_context)
+
     def _UpdateFilter(self, root_context) -> None:
         manager = self._scene_graph.collision_filter_manager(
             self._scene_graph.GetMyMutableContextFromRoot(root_context))

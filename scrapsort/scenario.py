@@ -228,9 +228,10 @@ class PerceptionConfig:
 class SleepConfig:
     # Resting pieces far from the tools sleep: their floating body is locked (removed from the
     # dynamics) and their contacts with the static workspace and other sleepers are filtered,
-    # until a tool or a moving piece comes near (diagrams/sleeping.py). Off: every piece is
-    # simulated at every step.
-    enabled: bool = True
+    # until a tool or a moving piece comes near (diagrams/sleeping.py). Off by default: at the
+    # 4 ms step it made carried pieces blow up in two of two default episodes (README, Real-time
+    # factor), so every piece is simulated at every step unless a scenario turns it on.
+    enabled: bool = False
     # A piece slower than these (m/s, rad/s) for ``still_time`` s may sleep.
     linear_speed: float = 0.005
     angular_speed: float = 0.1

@@ -64,6 +64,9 @@ class MotionBlur:
 class DatasetConfig:
     # Number of images when the command line does not say.
     images: int = 140
+    # Time step of the imaging plant, s: a drop only has to settle into resting poses (no
+    # grasps), so it keeps a coarser step than the episode's ``plant_config.time_step``.
+    time_step: float = 0.004
     # Fraction of the images (the last ones) that form the test split.
     test_fraction: float = 40.0 / 140.0
     # Pieces per image, [min, max] (integers, inclusive).
@@ -100,6 +103,8 @@ def ValidateDatasetConfig(config: DatasetConfig) -> None:
     """Raises ValueError with a one-line message naming the bad field."""
     if not isinstance(config.images, int) or config.images < 1:
         raise ValueError(f"dataset.images must be a positive integer, got {config.images!r}")
+    if not config.time_step > 0:
+        raise ValueError(f"dataset.time_step must be positive, got {config.time_step!r}")
     if not 0.0 <= config.test_fraction < 1.0:
         raise ValueError(f"dataset.test_fraction must be in [0, 1), got {config.test_fraction!r}")
     _Range("dataset.pieces_per_image", config.pieces_per_image, low=1, high=40)

@@ -89,6 +89,8 @@ def _Fingerprint(scenario: Scenario, images: int, seed: int) -> str:
     fields = yaml.safe_load(yaml_dump_typed(scenario))
     for name in _NOT_IMAGING_FIELDS:
         fields.pop(name, None)
+    # The images are made with the dataset's time step, not the episode's.
+    fields["plant_config"]["time_step"] = fields["dataset"].pop("time_step")
     text = json.dumps(fields, sort_keys=True) + f"\nimages={images}\nseed={seed}\n"
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
