@@ -30,7 +30,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-from pydrake.multibody.tree import PdControllerGains
+from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, StateInterpolatorWithDiscreteDerivative
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
@@ -178,6 +178,14 @@ def _AddRobot(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
             PdControllerGains(p=arm.position_gains[joint_index],
                               d=arm.damping_gains[joint_index])
         )
+    ConfigureGripper(plant, gripper, scenario)
+    for joint_name, q in zip(UR5_JOINT_NAMES, arm.home_positions, strict=True):
+        plant.GetJointByName(joint_name, ur5).set_default_positions([q])
+
+
+def ConfigureGripper(plant: MultibodyPlant, gripper: ModelInstanceIndex,
+                     scenario: Scenario) -> None:
+    """The 2F-85's finger servo gains, grip force limit and open pads (before Finalize)."""
     # One actuator drives the left finger; the coupler constraint drives the right one.
     finger_actuator = plant.GetJointActuatorByName("left_finger_joint", gripper)
     finger_actuator.set_controller_gains(
@@ -186,11 +194,35 @@ def _AddRobot(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
     # The right finger is slaved to the left one, so the actuator's force is shared by both
     # pads: a squeeze of F between the pads needs 2 F from the actuator.
     finger_actuator.set_effort_limit(2.0 * scenario.gripper.grip_force)
-    for joint_name, q in zip(UR5_JOINT_NAMES, arm.home_positions, strict=True):
-        plant.GetJointByName(joint_name, ur5).set_default_positions([q])
     opening = scenario.motion.pregrasp_opening
     for name in ("left_finger_joint", "right_finger_joint"):
         plant.GetJointByName(name, gripper).set_default_positions([opening / 2])
+
+
+def AddGripperController(builder: DiagramBuilder, plant: MultibodyPlant,
+                         gripper: ModelInstanceIndex,
+                         scenario: Scenario) -> tuple[GripperController, MatrixGain]:
+    """Adds the 2F-85's controller (driving the plant's finger servo) and its width sensor.
+
+    Returns:
+        The controller (input: the commanded opening) and the sensor (output: the opening
+        between the pads, m).
+    """
+    gripper_controller = builder.AddNamedSystem(
+        "gripper.controller",
+        GripperController(
+            speed=scenario.gripper.speed,
+            period=scenario.arm.control_period,
+            initial_opening=scenario.motion.pregrasp_opening,
+        ),
+    )
+    builder.Connect(gripper_controller.get_output_port(),
+                    plant.get_desired_state_input_port(gripper))
+    width_sensor = builder.AddNamedSystem(
+        "gripper.width_sensor", MatrixGain(np.array([[1.0, 1.0, 0.0, 0.0]]))
+    )
+    builder.Connect(plant.get_state_output_port(gripper), width_sensor.get_input_port())
+    return gripper_controller, width_sensor
 
 
 def _AddBrushAndPieces(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
@@ -337,21 +369,8 @@ def MakeSortingStation(
     builder.Connect(plant.get_state_output_port(ur5), gravity_compensation.get_input_port())
     builder.Connect(gravity_compensation.get_output_port(), plant.get_actuation_input_port(ur5))
 
-    gripper_controller = builder.AddNamedSystem(
-        "gripper.controller",
-        GripperController(
-            speed=scenario.gripper.speed,
-            period=scenario.arm.control_period,
-            initial_opening=scenario.motion.pregrasp_opening,
-        ),
-    )
-    builder.Connect(gripper_controller.get_output_port(),
-                    plant.get_desired_state_input_port(gripper))
+    gripper_controller, width_sensor = AddGripperController(builder, plant, gripper, scenario)
     builder.ExportInput(gripper_controller.get_input_port(), "gripper.command")
-    width_sensor = builder.AddNamedSystem(
-        "gripper.width_sensor", MatrixGain(np.array([[1.0, 1.0, 0.0, 0.0]]))
-    )
-    builder.Connect(plant.get_state_output_port(gripper), width_sensor.get_input_port())
     builder.ExportOutput(width_sensor.get_output_port(), "gripper.width")
     builder.ExportOutput(plant.get_state_output_port(gripper), "gripper.state")
 

@@ -179,3 +179,40 @@ def _JudgeAction(action_type, pieces, locations_before, locations_after, positio
     if out and cause is None:
         cause = "pushed_out_of_workspace"
     return Judgement(outcome, cause, moved, into_bins, out)
+
+
+def ContactBodyPairs(contact_results: ContactResults,
+                     geometry_bodies: dict) -> set[frozenset[int]]:
+    """The pairs of bodies in contact, of those whose geometries are in ``geometry_bodies``
+    (hydroelastic patches by geometry) or any (point contacts by body)."""
+    pairs = set()
+    for i in range(contact_results.num_hydroelastic_contacts()):
+        surface = contact_results.hydroelastic_contact_info(i).contact_surface()
+        a, b = geometry_bodies.get(surface.id_M()), geometry_bodies.get(surface.id_N())
+        if a is not None and b is not None:
+            pairs.add(frozenset((a, b)))
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        pairs.add(frozenset((int(info.bodyA_index()), int(info.bodyB_index()))))
+    return pairs
+
+
+def HeldPieces(*, lifted: dict[str, bool], contacts: set[frozenset[int]],
+               finger_bodies: set[int], body_names: dict[int, str]) -> list[str]:
+    """The lifted pieces connected to a finger by contacts through lifted pieces.
+
+    Args:
+        lifted: Whether each piece (by name) is above the held height.
+        contacts: Pairs of body indices in contact.
+        finger_bodies: The fingers' body indices.
+        body_names: Body index -> piece name, for the pieces.
+    """
+    held: set[int] = set()
+    frontier = set(finger_bodies)
+    while frontier:
+        touched = {body for pair in contacts if pair & frontier for body in pair}
+        new = {body for body in touched - held - set(finger_bodies)
+               if body in body_names and lifted[body_names[body]]}
+        held |= new
+        frontier = new
+    return [body_names[body] for body in sorted(held)]

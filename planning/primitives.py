@@ -45,21 +45,12 @@ def PlanGrasp(action: GraspAction, start_time: float, X_WT_start: RigidTransform
               geometry: PrimitiveGeometry) -> MotionPlan:
     """The grasp primitive: approach, close, lift, carry to the bin, release, return."""
     motion = geometry.motion
-    floor = geometry.floor_height
     theta = NearestEquivalentAngle(action.theta, ClosingAxisAngle(X_WT_start))
-    z_travel = floor + motion.travel_height
-    z_grasp = floor + motion.fingertip_clearance + FINGERTIP_BEYOND_TCP
+    z_travel = geometry.floor_height + motion.travel_height
     builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
     builder.MoveTo(TopDownGripperPose(action.x, action.y, z_travel, theta),
                    motion.move_duration, "move_to_grasp")
-    builder.MoveTo(TopDownGripperPose(action.x, action.y, floor + motion.pregrasp_height, theta),
-                   motion.approach_duration / 2)
-    builder.MoveTo(TopDownGripperPose(action.x, action.y, z_grasp, theta),
-                   motion.approach_duration, "approach")
-    builder.SetOpening(0.0)
-    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "close")
-    builder.MoveTo(TopDownGripperPose(action.x, action.y, z_travel, theta),
-                   motion.lift_duration, "lift")
+    _ApproachCloseLift(builder, action.x, action.y, theta, geometry)
     bin_x, bin_y, bin_floor = geometry.bin_centers[action.target_bin]
     builder.MoveTo(TopDownGripperPose(bin_x, bin_y, z_travel, theta),
                    motion.move_duration, "carry")
@@ -69,6 +60,36 @@ def PlanGrasp(action: GraspAction, start_time: float, X_WT_start: RigidTransform
     builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release")
     builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
     return builder.Build()
+
+
+def PlanGraspLift(x: float, y: float, theta: float, start_time: float,
+                  geometry: PrimitiveGeometry) -> MotionPlan:
+    """The grasp primitive up to the top of its lift, from above (x, y) at travel height.
+
+    The segments are PlanGrasp's own (pre-grasp, approach, close, lift); the training's
+    floating gripper starts there instead of flying in from home.
+    """
+    X_WT_start = TopDownGripperPose(x, y, geometry.floor_height
+                                    + geometry.motion.travel_height, theta)
+    builder = MotionBuilder(start_time, X_WT_start, geometry.motion.pregrasp_opening)
+    _ApproachCloseLift(builder, x, y, theta, geometry)
+    return builder.Build()
+
+
+def _ApproachCloseLift(builder: MotionBuilder, x: float, y: float, theta: float,
+                       geometry: PrimitiveGeometry) -> None:
+    """From above (x, y): down to the pre-grasp height, approach, close, lift to travel."""
+    motion = geometry.motion
+    floor = geometry.floor_height
+    z_grasp = floor + motion.fingertip_clearance + FINGERTIP_BEYOND_TCP
+    builder.MoveTo(TopDownGripperPose(x, y, floor + motion.pregrasp_height, theta),
+                   motion.approach_duration / 2)
+    builder.MoveTo(TopDownGripperPose(x, y, z_grasp, theta), motion.approach_duration,
+                   "approach")
+    builder.SetOpening(0.0)
+    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "close")
+    builder.MoveTo(TopDownGripperPose(x, y, floor + motion.travel_height, theta),
+                   motion.lift_duration, "lift")
 
 
 def PlanPush(action: PushAction, start_time: float, X_WT_start: RigidTransform,

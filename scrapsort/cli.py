@@ -6,6 +6,8 @@
   scrapsort evaluate --model {color,svm-hsv,svm-rgb,maskrcnn} --dataset DIR [--train DIR]
                      [--load-model FILE] [--out DIR]
   scrapsort train-maskrcnn --dataset DIR --config {default,paper,tiny} --out DIR [--epochs N]
+  scrapsort train-gn --scenario NAME --config {default,tiny,paper} --out DIR --grasps N
+                     [--seed S] [--threads T] [--set YAML]
   scrapsort campaign --scenario NAME --episodes N --seeds A:B --policy P --workers K --out DIR
                      [--ray [ADDRESS]]
   scrapsort analyze DIR [--compare DIR2] [--out REPORT_DIR]
@@ -95,6 +97,17 @@ def _TrainMaskRcnnCommand(arguments: argparse.Namespace) -> int:
     status = TrainMaskRcnn(dataset=pathlib.Path(arguments.dataset), config_name=arguments.config,
                            out=pathlib.Path(arguments.out), epochs=arguments.epochs,
                            seed=arguments.seed, threads=arguments.threads)
+    print(json.dumps(status, indent=2))
+    return 0
+
+
+def _TrainGnCommand(arguments: argparse.Namespace) -> int:
+    from planning.gn.train import TrainGraspNetwork
+
+    status = TrainGraspNetwork(scenario_name=arguments.scenario, config_name=arguments.config,
+                               out=pathlib.Path(arguments.out), grasps=arguments.grasps,
+                               seed=arguments.seed, threads=arguments.threads,
+                               overrides=arguments.set)
     print(json.dumps(status, indent=2))
     return 0
 
@@ -231,6 +244,22 @@ def MakeParser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=int, default=0, help="seed of weights and batches")
     train.add_argument("--threads", type=int, help="CPU threads (default: all)")
     train.set_defaults(handler=_TrainMaskRcnnCommand)
+
+    train_gn = commands.add_parser(
+        "train-gn", help="train the Grasp Network by self-supervised simulated grasps "
+                         "(floating gripper; resumes a run)")
+    train_gn.add_argument("--scenario", default=DEFAULT_SCENARIO_NAME,
+                          help="scenario name or YAML file: its scrap, tray and bins "
+                               "(default: %(default)s)")
+    train_gn.add_argument("--config", default="default", help="default, tiny or paper")
+    train_gn.add_argument("--out", required=True,
+                          help="run folder (checkpoints, curve.csv, curve.png)")
+    train_gn.add_argument("--grasps", type=int, required=True, help="grasp attempts in all")
+    train_gn.add_argument("--seed", type=int, default=0,
+                          help="seed of the weights, scenes and exploration (default: 0)")
+    train_gn.add_argument("--threads", type=int, help="CPU threads of torch (default: all)")
+    train_gn.add_argument("--set", help="extra YAML overrides of scenario fields")
+    train_gn.set_defaults(handler=_TrainGnCommand)
 
     campaign = commands.add_parser(
         "campaign", help="run many seeded episodes in parallel processes (resumable)")
