@@ -27,6 +27,7 @@ from perception.ground_truth import GroundTruthDetector
 from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
 from perception.predictor_system import PredictorDetector
 from planning.differential_ik import MakeControlPlant, MakeDifferentialIk, TcpPose
+from planning.gn.checkpoint import SHIPPED_CHECKPOINT as GN_SHIPPED_CHECKPOINT
 from planning.gn.checkpoint import LoadCheckpoint
 from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.planner import Planner
@@ -65,10 +66,9 @@ def MakePolicy(scenario: Scenario) -> Policy:
     if name == "oracle":
         return OraclePolicy(scenario.oracle, scenario.motion)
     if name == "gn":
-        if not scenario.episode.gn_checkpoint:
-            raise UserInputError("policy 'gn' needs a Grasp Network checkpoint: set "
-                                 "episode.gn_checkpoint")
-        network, _ = LoadCheckpoint(pathlib.Path(scenario.episode.gn_checkpoint),
+        checkpoint = (pathlib.Path(scenario.episode.gn_checkpoint)
+                      if scenario.episode.gn_checkpoint else GN_SHIPPED_CHECKPOINT)
+        network, _ = LoadCheckpoint(checkpoint,
                                     expected_classes=tuple(b.piece_class for b in scenario.bins))
         return PushGraspPolicy(network, scenario.episode.push_grasp, scenario.motion)
     if name == "heuristic":

@@ -197,7 +197,8 @@ class EpisodeConfig:
     policy: str = "oracle"
     # The actions of the "scripted" policy.
     script: list[ScriptedAction] = dataclasses.field(default_factory=list)
-    # The Grasp Network checkpoint of the "gn" policy.
+    # The Grasp Network checkpoint of the "gn" policy; empty: the shipped one
+    # (planning/gn/weights/default.pt).
     gn_checkpoint: str = ""
     # The "gn" policy's choice between pushing and grasping.
     push_grasp: PushGraspConfig = dataclasses.field(default_factory=PushGraspConfig)

@@ -7,15 +7,14 @@ network: a model never silently runs on random weights.
 """
 
 import dataclasses
-import os
 import pathlib
-import tempfile
 
 import torch
 
 from perception.datasets.coco import DatasetError
 from perception.maskrcnn.config import CONFIGS, MaskRcnnConfig
 from perception.maskrcnn.model import BuildMaskRcnn
+from scrapsort.atomic_files import SaveTorchAtomically
 
 CHECKPOINT_FORMAT = "scrapsort-maskrcnn"
 CHECKPOINT_VERSION = 1
@@ -49,17 +48,7 @@ def SaveCheckpoint(path: pathlib.Path, model: torch.nn.Module, config: MaskRcnnC
     payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
                "config": _ConfigToDict(config), "classes": list(classes), "state_dict": state,
                **(extra or {})}
-    path = pathlib.Path(path)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(descriptor, "wb") as stream:
-            torch.save(payload, stream)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        pathlib.Path(temporary).unlink(missing_ok=True)
-        raise
+    SaveTorchAtomically(path, payload)
 
 
 def ReadCheckpoint(path: pathlib.Path) -> dict:

@@ -10,7 +10,7 @@ from perception.maskrcnn.checkpoint import LoadCheckpoint
 from perception.maskrcnn.config import MaskRcnnConfig
 from perception.maskrcnn.model import Mapping, ProbabilitiesToFrame, ToInput
 
-# The checkpoint shipped with the project (trained by scripts/train_shipped_maskrcnn.sh).
+# The checkpoint shipped with the project (scripts/ship_weights.py; README, Mask R-CNN).
 SHIPPED_CHECKPOINT = pathlib.Path(__file__).parent / "weights" / "default.pt"
 
 

@@ -7,14 +7,13 @@ the network: the policy never silently runs on random weights.
 """
 
 import dataclasses
-import os
 import pathlib
-import tempfile
 
 import torch
 
 from planning.gn.config import CONFIGS, GraspNetworkConfig, ValidateGraspNetworkConfig
 from planning.gn.network import GraspNetwork
+from scrapsort.atomic_files import SaveTorchAtomically
 from scrapsort.errors import UserInputError
 
 CHECKPOINT_FORMAT = "scrapsort-grasp-network"
@@ -24,6 +23,9 @@ CHECKPOINT_VERSION = 1
 class CheckpointError(UserInputError):
     """An unusable Grasp Network checkpoint; the message names the file and the problem."""
 
+
+# The Grasp Network shipped with the project (scripts/ship_weights.py; README, Grasp Network).
+SHIPPED_CHECKPOINT = pathlib.Path(__file__).parent / "weights" / "default.pt"
 
 def _ConfigToDict(config: GraspNetworkConfig) -> dict:
     data = dataclasses.asdict(config)
@@ -53,17 +55,7 @@ def SaveCheckpoint(path: pathlib.Path, network: GraspNetwork, extra: dict | None
     payload = {**(extra or {}), "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
                "config": _ConfigToDict(network.config), "classes": list(network.classes),
                "state_dict": state}
-    path = pathlib.Path(path)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(descriptor, "wb") as stream:
-            torch.save(payload, stream)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        pathlib.Path(temporary).unlink(missing_ok=True)
-        raise
+    SaveTorchAtomically(path, payload)
 
 
 def ReadCheckpoint(path: pathlib.Path) -> dict:
