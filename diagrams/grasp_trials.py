@@ -116,6 +116,18 @@ class GraspTrialResult:
     simulated_seconds: float  # Simulated time of the grasp and the settling after it, s.
     # Wall time of the grasp, its settling and (when the scene ended) the next scene's drop, s.
     wall_seconds: float
+    # The contact solver blew up (a non-finite state) during the grasp: the scene was dropped
+    # and a new one drawn; nothing is known about the grasp.
+    simulation_failed: bool = False
+
+
+# Scenes drawn in a row whose drop may blow up before one settles.
+MAXIMUM_SCENE_ATTEMPTS = 10
+
+
+def IsSimulationBlowUp(error: RuntimeError) -> bool:
+    """Whether Drake stopped on a non-finite state (the contact solver diverged)."""
+    return "non-finite" in str(error)
 
 
 @dataclasses.dataclass
@@ -164,6 +176,7 @@ class GraspTrialRunner:
         self.scene_index = -1
         self.consecutive_failures = 0
         self.trials = 0
+        self.simulation_failures = 0
         self._last_grasp_failed = False
 
     # Scenes -------------------------------------------------------------------------------
@@ -227,6 +240,19 @@ class GraspTrialRunner:
         self.scene_index = scene_index
 
     def _StartScene(self, scene_index: int) -> None:
+        """Drops and settles scene ``scene_index``, or the next one whose drop does not blow up."""
+        for attempt in range(MAXIMUM_SCENE_ATTEMPTS):
+            try:
+                self._DropScene(scene_index + attempt)
+                return
+            except RuntimeError as error:
+                if not IsSimulationBlowUp(error):
+                    raise
+                self.simulation_failures += 1
+        raise RuntimeError(f"{MAXIMUM_SCENE_ATTEMPTS} scenes in a row from {scene_index} blew up "
+                           "while settling")
+
+    def _DropScene(self, scene_index: int) -> None:
         self._NewContext(scene_index)
         scene = self._scene
         chosen, drop_scenario = self._SceneChoice(scene_index, scene.pieces)
@@ -370,7 +396,12 @@ class GraspTrialRunner:
         self._PlaceGripper(plan.PoseAt(start_time), opening)
         follower = scene.simulator.get_system().GetSubsystemByName("gantry.follower")
         follower.SetPlan(follower.GetMyMutableContextFromRoot(context), plan)
-        scene.simulator.AdvanceTo(plan.end_time + self._config.hold_duration)
+        try:
+            scene.simulator.AdvanceTo(plan.end_time + self._config.hold_duration)
+        except RuntimeError as error:
+            if not IsSimulationBlowUp(error):
+                raise
+            return self._SimulationFailed(x, y, theta, scene_index, pieces_before, started)
         grasped = self._Judge(scene.in_tray, x, y)
         station = scene.simulator.get_system()
         width = float(station.GetOutputPort("gripper.width").Eval(
@@ -384,7 +415,12 @@ class GraspTrialRunner:
             outcome, reward = Outcome.MISSED, GraspReward(Outcome.MISSED)
         self._Park(list(grasped))
         self._PlaceGripper(self.X_WT_home, opening)
-        self._Settle(self._scenario.episode.settle_timeout)
+        try:
+            self._Settle(self._scenario.episode.settle_timeout)
+        except RuntimeError as error:
+            if not IsSimulationBlowUp(error):
+                raise
+            return self._SimulationFailed(x, y, theta, scene_index, pieces_before, started)
         lost = self._OutOfTray(scene.in_tray)
         if lost:
             self._Park(lost)
@@ -405,6 +441,20 @@ class GraspTrialRunner:
             pieces_left=pieces_left, pieces_lost=tuple(lost), scene_ended=scene_ended,
             simulated_seconds=float(simulated),
             wall_seconds=time.perf_counter() - started)
+
+    def _SimulationFailed(self, x: float, y: float, theta: float, scene_index: int,
+                          pieces_before: int, started: float) -> GraspTrialResult:
+        """Records a grasp whose simulation blew up and moves on to a new scene."""
+        self.trials += 1
+        self.simulation_failures += 1
+        self._StartScene(scene_index + 1)
+        self._last_grasp_failed = False
+        return GraspTrialResult(
+            x=float(x), y=float(y), theta=float(theta), outcome=Outcome.MISSED, reward=0.0,
+            grasped=(), grasped_classes=(), width_after_lift=float("nan"),
+            scene_index=scene_index, pieces_before=pieces_before, pieces_left=0,
+            pieces_lost=(), scene_ended=True, simulated_seconds=float("nan"),
+            wall_seconds=time.perf_counter() - started, simulation_failed=True)
 
     def PiecePositions(self, names: list[str]) -> np.ndarray:
         """World positions (N x 3) of the named pieces' bodies, m."""
@@ -448,6 +498,7 @@ class GraspTrialRunner:
             "scene_index": self.scene_index,
             "consecutive_failures": self.consecutive_failures,
             "trials": self.trials,
+            "simulation_failures": self.simulation_failures,
             "last_grasp_failed": self._last_grasp_failed,
             "in_tray": list(self._scene.in_tray),
             "parked": list(self._scene.parked),
@@ -474,5 +525,6 @@ class GraspTrialRunner:
                                   context.get_time()))
         self.consecutive_failures = int(snapshot["consecutive_failures"])
         self.trials = int(snapshot["trials"])
+        self.simulation_failures = int(snapshot.get("simulation_failures", 0))
         self._last_grasp_failed = bool(snapshot["last_grasp_failed"])
         scene.simulator.Initialize()

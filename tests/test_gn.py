@@ -300,8 +300,7 @@ def test_make_policy_registers_gn_and_heuristic(tmp_path):
     scenario.episode.policy = "heuristic"
     assert isinstance(MakePolicy(scenario), HeuristicPolicy)
     scenario.episode.policy = "gn"
-    with pytest.raises(UserInputError, match="needs a Grasp Network checkpoint"):
-        MakePolicy(scenario)
+    assert isinstance(MakePolicy(scenario), PushGraspPolicy)  # The shipped checkpoint.
     scenario.episode.gn_checkpoint = str(tmp_path / "absent.pt")
     with pytest.raises(UserInputError, match="missing"):
         MakePolicy(scenario)

@@ -174,3 +174,39 @@ def test_exploration_decays_from_start_to_end():
     assert Epsilon(config, 0) == pytest.approx(config.epsilon_start)
     assert Epsilon(config, 100) < Epsilon(config, 10) < Epsilon(config, 0)
     assert Epsilon(config, 10**6) == pytest.approx(config.epsilon_end)
+
+
+def test_a_grasp_whose_simulation_blows_up_is_recorded_and_the_scene_replaced(cache,
+                                                                             monkeypatch):
+    runner = GraspTrialRunner(LoadScenario(name_or_file="small", overrides=ONE_PIECE), seed=0,
+                              cache_dir=cache)
+    runner.Observe()
+    simulator_type = type(runner._scene.simulator)
+
+    def BlowUp(self, time):
+        raise RuntimeError("SceneGraph encountered a non-finite value (e.g., NaN or infinity) "
+                           "on a pose input port.")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(simulator_type, "AdvanceTo", BlowUp, raising=True)
+        with pytest.raises(RuntimeError, match="blew up while settling"):
+            runner.Grasp(0.45, 0.0, np.pi / 2)  # Every new scene blows up too.
+    runner = GraspTrialRunner(LoadScenario(name_or_file="small", overrides=ONE_PIECE), seed=0,
+                              cache_dir=cache)
+    runner.Observe()
+    scene_before = runner.scene_index
+    calls = []
+    original = simulator_type.AdvanceTo
+
+    def BlowUpOnce(self, time):
+        calls.append(time)
+        if len(calls) == 1:
+            raise RuntimeError("non-finite value on a pose input port")
+        return original(self, time)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(simulator_type, "AdvanceTo", BlowUpOnce, raising=True)
+        result = runner.Grasp(0.45, 0.0, np.pi / 2)
+    assert result.simulation_failed and result.reward == 0.0 and result.scene_ended
+    assert runner.simulation_failures == 1 and runner.scene_index == scene_before + 1
+    assert runner.pieces_in_tray  # The next scene is ready.

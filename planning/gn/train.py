@@ -65,7 +65,7 @@ from scrapsort.scenario import LoadScenario, Scenario
 TRAINING_FILE = "training.json"
 CURVE_FIELDS = ("grasp", "scene", "pieces_before", "explored", "epsilon", "rotation", "row",
                 "column", "x", "y", "theta", "predicted_score", "reward", "success",
-                "pieces_grasped", "loss", "success_rate", "wall_seconds",
+                "pieces_grasped", "simulation_failed", "loss", "success_rate", "wall_seconds",
                 "simulation_wall_seconds", "simulated_seconds")
 # Largest gradient norm of a step.
 GRADIENT_CLIP = 10.0
@@ -189,7 +189,8 @@ def ReplayIndices(buffer: ReplayBuffer, count: int, success_share: float,
 
 
 def _MovingSuccess(rows: list[dict], window: int) -> float:
-    recent = rows[-window:]
+    """Success over the last ``window`` grasps whose simulation did not blow up."""
+    recent = [row for row in rows if not row.get("simulation_failed")][-window:]
     return float(np.mean([row["success"] for row in recent])) if recent else 0.0
 
 
@@ -244,10 +245,14 @@ def _Describe(grasp: int, grasps: int, chosen: ChosenGrasp, result: GraspTrialRe
     what = (", ".join(f"{name} {piece_class}" for name, piece_class in
                       zip(result.grasped, result.grasped_classes, strict=True))
             or "nothing")
+    if result.simulation_failed:
+        what = "nothing known: the simulation blew up, a new scene is drawn"
+    else:
+        what = f"lifted {what}, reward {result.reward:+.0f}"
     return (f"grasp {grasp}/{grasps}: scene {result.scene_index} ({result.pieces_before} "
             f"pieces), {how} score {chosen.predicted_score:.2f} at ({chosen.x:.3f}, "
-            f"{chosen.y:.3f}, {math.degrees(chosen.theta):.0f} deg): lifted {what}, reward "
-            f"{result.reward:+.0f}; success {rate:.2f} over the last {min(grasp, window)} "
+            f"{chosen.y:.3f}, {math.degrees(chosen.theta):.0f} deg): {what}; success "
+            f"{rate:.2f} over the last {min(grasp, window)} "
             f"({seconds:.1f} s, of which {result.wall_seconds:.1f} s simulating)")
 
 
@@ -335,13 +340,14 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
         chosen = ChooseGrasp(network, heightmap, epsilon,
                              np.random.default_rng([seed, 4, grasp]))
         result = runner.Grasp(chosen.x, chosen.y, chosen.theta)
-        buffer.Add(heightmap, chosen.rotation_index, chosen.row, chosen.column, result.reward,
-                   grasp)
+        if not result.simulation_failed:  # A blown-up simulation teaches nothing.
+            buffer.Add(heightmap, chosen.rotation_index, chosen.row, chosen.column,
+                       result.reward, grasp)
 
         network.train()
         rng = np.random.default_rng([seed, 5, grasp])
         losses = []
-        for update in range(training.updates_per_grasp):
+        for update in range(training.updates_per_grasp if not result.simulation_failed else 0):
             replayed = training.batch_size - (1 if update == 0 else 0)
             indices = ReplayIndices(buffer, replayed, training.success_share, rng)
             if update == 0:
@@ -361,6 +367,7 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
                "y": round(chosen.y, 4), "theta": round(chosen.theta, 4),
                "predicted_score": round(chosen.predicted_score, 4), "reward": result.reward,
                "success": int(result.reward > 0), "pieces_grasped": len(result.grasped),
+               "simulation_failed": int(result.simulation_failed),
                "loss": round(float(np.mean(losses)), 5) if losses else 0.0}
         rows.append(row)
         rate = _MovingSuccess(rows, training.success_window)
@@ -380,7 +387,8 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
                 **extra, "optimizer": optimizer.state_dict(), "replay": buffer.StateDict(),
                 "runner": _SnapshotToTensors(runner.Snapshot()), "best_rate": best})
             status.update(grasps_done=grasp + 1, best_success_rate=best,
-                          last_success_rate=rate)
+                          last_success_rate=rate,
+                          simulation_failures=sum(r.get("simulation_failed", 0) for r in rows))
             WriteJsonAtomically(training_path, status)
         say(_Describe(grasp + 1, grasps, chosen, result, rate, training.success_window,
                       row["wall_seconds"]))
