@@ -20,3 +20,24 @@ def SaveTorchAtomically(path: pathlib.Path, payload: dict) -> None:
     except BaseException:
         pathlib.Path(temporary).unlink(missing_ok=True)
         raise
+
+
+def LoadTorchPayload(path: pathlib.Path, *, file_format: str, version: int, what: str,
+                     error_type: type[Exception]) -> dict:
+    """A dict saved by ``SaveTorchAtomically`` with this format and version.
+
+    Raises ``error_type`` with one line naming the file when it is missing, unreadable or of
+    another kind; ``what`` names the kind ("Mask R-CNN checkpoint").
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise error_type(f"{path}: {what} file is missing")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # noqa: BLE001 - torch raises assorted types on bad files.
+        raise error_type(f"{path}: corrupt or unreadable {what} "
+                         f"({type(error).__name__})") from None
+    if (not isinstance(payload, dict) or payload.get("format") != file_format
+            or payload.get("version") != version):
+        raise error_type(f"{path}: not a scrapsort {what} of version {version}")
+    return payload

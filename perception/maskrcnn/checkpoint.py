@@ -14,7 +14,7 @@ import torch
 from perception.datasets.coco import DatasetError
 from perception.maskrcnn.config import CONFIGS, MaskRcnnConfig
 from perception.maskrcnn.model import BuildMaskRcnn
-from scrapsort.atomic_files import SaveTorchAtomically
+from scrapsort.atomic_files import LoadTorchPayload, SaveTorchAtomically
 
 CHECKPOINT_FORMAT = "scrapsort-maskrcnn"
 CHECKPOINT_VERSION = 1
@@ -53,19 +53,8 @@ def SaveCheckpoint(path: pathlib.Path, model: torch.nn.Module, config: MaskRcnnC
 
 def ReadCheckpoint(path: pathlib.Path) -> dict:
     """The checkpoint's dict, checked for format; CheckpointError if unreadable."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: checkpoint file is missing")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # noqa: BLE001 - torch raises assorted types on bad files.
-        raise CheckpointError(f"{path}: corrupt or unreadable checkpoint "
-                              f"({type(error).__name__})") from None
-    if (not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT
-            or payload.get("version") != CHECKPOINT_VERSION):
-        raise CheckpointError(f"{path}: not a scrapsort Mask R-CNN checkpoint of version "
-                              f"{CHECKPOINT_VERSION}")
-    return payload
+    return LoadTorchPayload(path, file_format=CHECKPOINT_FORMAT, version=CHECKPOINT_VERSION,
+                            what="Mask R-CNN checkpoint", error_type=CheckpointError)
 
 
 def LoadCheckpoint(path: pathlib.Path, expected_classes: tuple[str, ...] | None = None,

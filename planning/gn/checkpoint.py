@@ -9,11 +9,9 @@ the network: the policy never silently runs on random weights.
 import dataclasses
 import pathlib
 
-import torch
-
 from planning.gn.config import CONFIGS, GraspNetworkConfig, ValidateGraspNetworkConfig
 from planning.gn.network import GraspNetwork
-from scrapsort.atomic_files import SaveTorchAtomically
+from scrapsort.atomic_files import LoadTorchPayload, SaveTorchAtomically
 from scrapsort.errors import UserInputError
 
 CHECKPOINT_FORMAT = "scrapsort-grasp-network"
@@ -60,19 +58,8 @@ def SaveCheckpoint(path: pathlib.Path, network: GraspNetwork, extra: dict | None
 
 def ReadCheckpoint(path: pathlib.Path) -> dict:
     """The checkpoint's dict, checked for format; CheckpointError if unreadable."""
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: Grasp Network checkpoint file is missing")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # noqa: BLE001 - torch raises assorted types on bad files.
-        raise CheckpointError(f"{path}: corrupt or unreadable checkpoint "
-                              f"({type(error).__name__})") from None
-    if (not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT
-            or payload.get("version") != CHECKPOINT_VERSION):
-        raise CheckpointError(f"{path}: not a scrapsort Grasp Network checkpoint of version "
-                              f"{CHECKPOINT_VERSION}")
-    return payload
+    return LoadTorchPayload(path, file_format=CHECKPOINT_FORMAT, version=CHECKPOINT_VERSION,
+                            what="Grasp Network checkpoint", error_type=CheckpointError)
 
 
 def LoadCheckpoint(path: pathlib.Path, expected_classes: tuple[str, ...] | None = None,

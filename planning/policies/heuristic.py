@@ -17,7 +17,7 @@ from planning.policies.piece_geometry import (
     NearestOtherDistances,
     PointsInRectangle,
     SeenPiece,
-    SeePieces,
+    SeePiecesInWorkspace,
 )
 from planning.policies.push_sampling import (
     BoundaryPoints,
@@ -45,11 +45,9 @@ class HeuristicPolicy:
         self._motion = motion
 
     def __call__(self, observation: Observation, rng: np.random.Generator) -> Action | None:
-        detections = [d for d in observation.detections
-                      if d.area >= self._oracle.minimum_mask_pixels]
-        pieces = [piece for piece in SeePieces(detections, observation.depth_image,
-                                               observation.camera)
-                  if observation.workspace.Contains(piece.centroid_xy)[0]]
+        pieces = SeePiecesInWorkspace(observation.detections, observation.depth_image,
+                                      observation.camera, observation.workspace,
+                                      self._oracle.minimum_mask_pixels)
         if not pieces:
             return None
         grasp = self._IsolatedGrasp(pieces, observation)

@@ -109,3 +109,12 @@ def ClusterPieces(pieces: list[SeenPiece], link_distance: float) -> list[list[in
     for i in range(len(pieces)):
         clusters.setdefault(Find(i), []).append(i)
     return sorted(clusters.values(), key=lambda members: (-len(members), members[0]))
+
+
+def SeePiecesInWorkspace(detections: list[Detection], depth_image: np.ndarray,
+                         camera: CameraModel, workspace, minimum_mask_pixels: int
+                         ) -> list[SeenPiece]:
+    """The detections of at least ``minimum_mask_pixels`` whose centroid lies on the tray."""
+    large = [d for d in detections if d.area >= minimum_mask_pixels]
+    return [piece for piece in SeePieces(large, depth_image, camera)
+            if workspace.Contains(piece.centroid_xy)[0]]
