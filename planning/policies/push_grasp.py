@@ -20,7 +20,7 @@ from planning.gn.config import GraspNetworkConfig
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import GraspPrediction
 from planning.policies.base import Observation
-from planning.policies.piece_geometry import SeenPiece, SeePieces
+from planning.policies.piece_geometry import SeenPiece, SeePiecesInWorkspace
 from planning.policies.push_sampling import (
     BoundaryPoints,
     PushFits,
@@ -57,11 +57,9 @@ class PushGraspPolicy:
         self._motion = motion
 
     def __call__(self, observation: Observation, rng: np.random.Generator) -> Action | None:
-        detections = [d for d in observation.detections
-                      if d.area >= self._config.minimum_mask_pixels]
-        pieces = [piece for piece in SeePieces(detections, observation.depth_image,
-                                               observation.camera)
-                  if observation.workspace.Contains(piece.centroid_xy)[0]]
+        pieces = SeePiecesInWorkspace(observation.detections, observation.depth_image,
+                                      observation.camera, observation.workspace,
+                                      self._config.minimum_mask_pixels)
         if not pieces:
             return None
         network_config = self._network.config
