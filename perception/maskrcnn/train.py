@@ -11,7 +11,6 @@ Validation each epoch on the dataset's test split: per-class precision and recal
 
 import csv
 import dataclasses
-import json
 import math
 import os
 import pathlib
@@ -30,6 +29,7 @@ from perception.maskrcnn.config import CONFIGS, MaskRcnnConfig
 from perception.maskrcnn.model import BuildMaskRcnn, Mapping, MasksToInput, ToInput
 from perception.maskrcnn.predictor import MaskRcnnPredictor
 from scrapsort.errors import UserInputError
+from scrapsort.run_folders import OpenRunFolder
 
 TRAINING_FILE = "training.json"
 CURVE_FIELDS = ("epoch", "iterations", "learning_rate", "loss", "loss_classifier",
@@ -161,15 +161,7 @@ def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
     arguments = {"dataset": str(dataset.resolve()), "dataset_fingerprint":
                  manifest.get("fingerprint"), "config": config_name, "epochs": epochs,
                  "seed": seed, "augment": augment}
-    out.mkdir(parents=True, exist_ok=True)
-    training_path = out / TRAINING_FILE
-    if training_path.is_file():
-        previous = json.loads(training_path.read_text())
-        if previous.get("arguments") != arguments:
-            raise UserInputError(f"{out} holds a training run with other arguments "
-                                 f"({previous.get('arguments')}); choose another --out")
-    elif any(out.iterdir()):
-        raise UserInputError(f"{out} is not empty and holds no training run")
+    training_path = OpenRunFolder(out, arguments, TRAINING_FILE, "Mask R-CNN training run")
     torch.set_num_threads(threads or os.cpu_count() or 1)
     say = progress or (lambda message: print(message, file=sys.stderr, flush=True))
 

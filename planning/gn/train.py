@@ -60,6 +60,7 @@ from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import GraspNetwork, HeightmapToInput, RotationAngles
 from planning.gn.replay import ReplayBuffer
 from scrapsort.errors import UserInputError
+from scrapsort.run_folders import OpenRunFolder
 from scrapsort.scenario import LoadScenario, Scenario
 
 TRAINING_FILE = "training.json"
@@ -292,15 +293,7 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
     arguments = {"scenario": scenario_name, "scenario_fingerprint":
                  _ScenarioFingerprint(scenario), "config": config_name, "grasps": grasps,
                  "seed": seed, "training": _ConfigToJson(training)}
-    out.mkdir(parents=True, exist_ok=True)
-    training_path = out / TRAINING_FILE
-    if training_path.is_file():
-        previous = json.loads(training_path.read_text())
-        if previous.get("arguments") != arguments:
-            raise UserInputError(f"{out} holds a Grasp Network training run with other "
-                                 f"arguments; choose another --out")
-    elif any(out.iterdir()):
-        raise UserInputError(f"{out} is not empty and holds no Grasp Network training run")
+    training_path = OpenRunFolder(out, arguments, TRAINING_FILE, "Grasp Network training run")
     torch.set_num_threads(threads or os.cpu_count() or 1)
     say = progress or (lambda message: print(message, file=sys.stderr, flush=True))
 

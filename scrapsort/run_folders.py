@@ -1,0 +1,26 @@
+"""Run folders of the trainers: a folder resumes only the run it was made for."""
+
+import json
+import pathlib
+
+from scrapsort.errors import UserInputError
+
+
+def OpenRunFolder(out: pathlib.Path, arguments: dict, status_file: str, what: str) -> pathlib.Path:
+    """Creates ``out`` or checks that it holds a run of these ``arguments``.
+
+    Returns the path of the run's status file. Raises UserInputError when the folder holds a
+    run of other arguments, or is not empty and holds no run; ``what`` names the kind of run
+    ("Mask R-CNN training run").
+    """
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    status_path = out / status_file
+    if status_path.is_file():
+        previous = json.loads(status_path.read_text())
+        if previous.get("arguments") != arguments:
+            raise UserInputError(f"{out} holds a {what} with other arguments "
+                                 f"({previous.get('arguments')}); choose another --out")
+    elif any(out.iterdir()):
+        raise UserInputError(f"{out} is not empty and holds no {what}")
+    return status_path
