@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
     ModelInstanceIndex,
     PdControllerGains,
@@ -31,10 +31,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 from diagrams.station import (
     AddGripperController,
     AddOverheadCamera,
-    AddWorkspace,
+    AddWorkspacePlant,
     ConfigureGripper,
     FilterRigidPieceHullPairs,
-    StationLayoutFromScenario,
 )
 from models import AddScrapsortPackage
 from models.robot import GRIPPER_URL, TCP_FRAME_NAME
@@ -176,12 +175,7 @@ def MakeFloatingGripperStation(scenario: Scenario, *, pieces: list[ScrapPiece],
     """
     gantry_config = gantry_config or GantryConfig()
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
-    plant.set_name("plant")
-    parser = Parser(plant)
-    AddScrapsortPackage(parser)
-    layout = StationLayoutFromScenario(scenario)
-    AddWorkspace(plant, parser, scenario, layout)
+    plant, scene_graph, parser, layout = AddWorkspacePlant(builder, scenario)
     gantry, gripper = AddGantryGripper(plant, parser, scenario, gantry_config)
     for piece in pieces:
         parser.AddModels(str(piece.sdf_path))

@@ -12,18 +12,15 @@ import dataclasses
 import numpy as np
 from pydrake.geometry import RenderEngineVtkParams
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from diagrams.station import (
     AddOverheadCamera,
-    AddWorkspace,
+    AddWorkspacePlant,
     FilterRigidPieceHullPairs,
-    StationLayoutFromScenario,
 )
-from models import AddScrapsortPackage
 from models.scrap.generator import ScrapPiece
 from scrapsort.scenario import Scenario
 
@@ -70,11 +67,7 @@ def RenderSettledScene(
     builder = DiagramBuilder()
     plant_config = copy.copy(scenario.plant_config)
     plant_config.time_step = scenario.dataset.time_step
-    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-    parser = Parser(plant)
-    AddScrapsortPackage(parser)
-    layout = StationLayoutFromScenario(scenario)
-    AddWorkspace(plant, parser, scenario, layout)
+    plant, scene_graph, parser, layout = AddWorkspacePlant(builder, scenario, plant_config)
     bodies = {}
     for piece, X_WPiece in zip(pieces, X_WPieces, strict=True):
         (instance,) = parser.AddModels(str(piece.sdf_path))

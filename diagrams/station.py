@@ -29,7 +29,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, StateInterpolatorWithDiscreteDerivative
@@ -166,6 +166,20 @@ def AddWorkspace(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
         RigidTransform(layout.X_WBrushHome.rotation(),
                        [*scenario.brush_holder.center, 0.0]),
     )
+
+
+def AddWorkspacePlant(builder: DiagramBuilder, scenario: Scenario,
+                      plant_config: MultibodyPlantConfig | None = None
+                      ) -> tuple[MultibodyPlant, SceneGraph, Parser, StationLayout]:
+    """A plant named "plant" (``plant_config``, default the scenario's) holding the workspace;
+    its parser knows ``package://scrapsort_models``."""
+    plant, scene_graph = AddMultibodyPlant(plant_config or scenario.plant_config, builder)
+    plant.set_name("plant")
+    parser = Parser(plant)
+    AddScrapsortPackage(parser)
+    layout = StationLayoutFromScenario(scenario)
+    AddWorkspace(plant, parser, scenario, layout)
+    return plant, scene_graph, parser, layout
 
 
 def _AddRobot(plant: MultibodyPlant, parser: Parser, scenario: Scenario,
@@ -334,12 +348,7 @@ def MakeSortingStation(
         Its subsystems "plant" and "scene_graph" are reachable by name.
     """
     builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
-    plant.set_name("plant")
-    parser = Parser(plant)
-    AddScrapsortPackage(parser)
-    layout = StationLayoutFromScenario(scenario)
-    AddWorkspace(plant, parser, scenario, layout)
+    plant, scene_graph, parser, layout = AddWorkspacePlant(builder, scenario)
     _AddRobot(plant, parser, scenario, layout)
     _AddBrushAndPieces(plant, parser, scenario, layout, pieces)
     plant.Finalize()

@@ -41,3 +41,27 @@ def LoadTorchPayload(path: pathlib.Path, *, file_format: str, version: int, what
             or payload.get("version") != version):
         raise error_type(f"{path}: not a scrapsort {what} of version {version}")
     return payload
+
+
+def SaveFigureAtomically(figure, path: pathlib.Path, dpi: int = 100) -> None:
+    """Saves and closes a matplotlib figure as a PNG; a crash leaves the old file or none."""
+    import matplotlib.pyplot as plt
+
+    path = pathlib.Path(path)
+    temporary = path.with_name(f".{path.stem}.partial.png")
+    figure.savefig(temporary, dpi=dpi)
+    plt.close(figure)
+    os.replace(temporary, path)
+
+
+def WriteCsvAtomically(path: pathlib.Path, fieldnames, rows: list[dict]) -> None:
+    """Writes ``rows`` (dicts; missing fields left empty) as a CSV with a header."""
+    import csv
+
+    path = pathlib.Path(path)
+    temporary = path.with_name(f".{path.name}.partial")
+    with temporary.open("w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=fieldnames)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(temporary, path)

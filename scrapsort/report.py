@@ -10,6 +10,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402 - the backend must be chosen first.
 
+from scrapsort.atomic_files import SaveFigureAtomically
+
 PLOTS = {
     "failure_causes": "failure_causes.png",
     "calibration": "confidence_calibration.png",
@@ -20,10 +22,7 @@ PLOTS = {
 
 def _Save(figure, path: pathlib.Path) -> None:
     figure.tight_layout()
-    temporary = path.with_name(f".{path.stem}.partial.png")
-    figure.savefig(temporary, dpi=110)
-    plt.close(figure)
-    os.replace(temporary, path)
+    SaveFigureAtomically(figure, path, dpi=110)
 
 
 def WritePlots(analyses: list[dict], labels: list[str], out: pathlib.Path) -> dict[str, str]:

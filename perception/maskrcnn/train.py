@@ -9,7 +9,6 @@ Validation each epoch on the dataset's test split: per-class precision and recal
 >= 0.5) and COCO mask mAP.
 """
 
-import csv
 import dataclasses
 import math
 import os
@@ -28,6 +27,7 @@ from perception.maskrcnn.checkpoint import LoadCheckpoint, ReadCheckpoint, SaveC
 from perception.maskrcnn.config import CONFIGS, MaskRcnnConfig
 from perception.maskrcnn.model import BuildMaskRcnn, Mapping, MasksToInput, ToInput
 from perception.maskrcnn.predictor import MaskRcnnPredictor
+from scrapsort.atomic_files import SaveFigureAtomically, WriteCsvAtomically
 from scrapsort.errors import UserInputError
 from scrapsort.run_folders import OpenRunFolder
 
@@ -125,19 +125,11 @@ def _PlotCurve(rows: list[dict], path: pathlib.Path) -> None:
     score_axes.set_title("validation")
     score_axes.legend(fontsize=7)
     figure.tight_layout()
-    temporary = path.with_name(f".{path.name}.tmp.png")
-    figure.savefig(temporary, dpi=100)
-    plt.close(figure)
-    os.replace(temporary, path)
+    SaveFigureAtomically(figure, path)
 
 
 def _WriteCurve(rows: list[dict], out: pathlib.Path) -> None:
-    temporary = out / ".curve.csv.tmp"
-    with temporary.open("w", newline="") as stream:
-        writer = csv.DictWriter(stream, fieldnames=CURVE_FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
-    os.replace(temporary, out / "curve.csv")
+    WriteCsvAtomically(out / "curve.csv", CURVE_FIELDS, rows)
     _PlotCurve(rows, out / "curve.png")
 
 

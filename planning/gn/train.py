@@ -31,7 +31,6 @@ against grasp attempts, a moving window of ``success_window`` attempts, as the p
 Fig. 11). A folder made with other arguments is refused.
 """
 
-import csv
 import dataclasses
 import hashlib
 import json
@@ -59,6 +58,7 @@ from planning.gn.config import CONFIGS
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import GraspNetwork, HeightmapToInput, RotationAngles
 from planning.gn.replay import ReplayBuffer
+from scrapsort.atomic_files import SaveFigureAtomically, WriteCsvAtomically
 from scrapsort.errors import UserInputError
 from scrapsort.run_folders import OpenRunFolder
 from scrapsort.scenario import LoadScenario, Scenario
@@ -214,19 +214,11 @@ def _PlotCurve(rows: list[dict], window: int, path: pathlib.Path) -> None:
     axes.grid(alpha=0.3)
     axes.legend(fontsize=8)
     figure.tight_layout()
-    temporary = path.with_name(f".{path.name}.tmp.png")
-    figure.savefig(temporary, dpi=100)
-    plt.close(figure)
-    os.replace(temporary, path)
+    SaveFigureAtomically(figure, path)
 
 
 def _WriteCurve(rows: list[dict], window: int, out: pathlib.Path) -> None:
-    temporary = out / ".curve.csv.tmp"
-    with temporary.open("w", newline="") as stream:
-        writer = csv.DictWriter(stream, fieldnames=CURVE_FIELDS)
-        writer.writeheader()
-        writer.writerows(rows)
-    os.replace(temporary, out / "curve.csv")
+    WriteCsvAtomically(out / "curve.csv", CURVE_FIELDS, rows)
     _PlotCurve(rows, window, out / "curve.png")
 
 
