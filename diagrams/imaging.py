@@ -67,6 +67,8 @@ def RenderSettledScene(
     builder = DiagramBuilder()
     plant_config = copy.copy(scenario.plant_config)
     plant_config.time_step = scenario.dataset.time_step
+    plant_config.contact_surface_representation = (
+        scenario.dataset.contact_surface_representation)
     plant, scene_graph, parser, layout = AddWorkspacePlant(builder, scenario, plant_config)
     bodies = {}
     for piece, X_WPiece in zip(pieces, X_WPieces, strict=True):

@@ -75,6 +75,7 @@ class PlannerState:
     forces_by_body: tuple[tuple[int, float], ...] = ()
     tracking_error: float = 0.0
     last_grasp_failed: bool = False
+    pushes_without_effect: int = 0
     records: tuple[ActionRecord, ...] = ()
     done_reason: str | None = None
 
@@ -165,7 +166,8 @@ class Planner(LeafSystem):
 
     def _CalcRequest(self, context, output) -> None:
         state = self.GetPlannerState(context)
-        output.set_value(PolicyRequest(state.action_index, state.last_grasp_failed))
+        output.set_value(PolicyRequest(state.action_index, state.last_grasp_failed,
+                                       state.pushes_without_effect))
 
     # The state machine.
     def _Update(self, context, abstract_state) -> None:
@@ -318,9 +320,12 @@ class Planner(LeafSystem):
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":
             last_grasp_failed = judgement.outcome != Outcome.SORTED_CORRECTLY
+        pushes_without_effect = (state.pushes_without_effect + 1
+                                 if judgement.outcome == Outcome.NO_EFFECT else 0)
         return dataclasses.replace(
             state, action=None, plan=None, action_index=state.action_index + 1,
-            last_grasp_failed=last_grasp_failed, records=state.records + (record,),
+            last_grasp_failed=last_grasp_failed, pushes_without_effect=pushes_without_effect,
+            records=state.records + (record,),
         )
 
 

@@ -17,6 +17,8 @@ class PolicyRequest:
 
     action_index: int
     last_grasp_failed: bool
+    # Pushes in a row, up to now, that moved no piece.
+    pushes_without_effect: int = 0
 
 
 class PolicySystem(LeafSystem):
@@ -70,6 +72,7 @@ class PolicySystem(LeafSystem):
             workspace=self._workspace,
             action_index=request.action_index,
             last_grasp_failed=request.last_grasp_failed,
+            pushes_without_effect=request.pushes_without_effect,
             rgb_image=rgb_image,
         )
         rng = np.random.default_rng([self._random_seed, 3, request.action_index])

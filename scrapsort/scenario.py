@@ -229,10 +229,10 @@ class PerceptionConfig:
 class SleepConfig:
     # Resting pieces far from the tools sleep: their floating body is locked (removed from the
     # dynamics) and their contacts with the static workspace and other sleepers are filtered,
-    # until a tool or a moving piece comes near (diagrams/sleeping.py). Off by default: at the
-    # 4 ms step it made carried pieces blow up in two of two default episodes (README, Real-time
-    # factor), so every piece is simulated at every step unless a scenario turns it on.
-    enabled: bool = False
+    # until a tool or a moving piece comes near (diagrams/sleeping.py). With the capped hulls
+    # and polygon contact surfaces it more than doubles the default episode's real-time factor
+    # (README, Real-time factor); ``enabled: false`` simulates every piece at every step.
+    enabled: bool = True
     # A piece slower than these (m/s, rad/s) for ``still_time`` s may sleep.
     linear_speed: float = 0.005
     angular_speed: float = 0.1
@@ -262,8 +262,9 @@ class Scenario:
             time_step=0.004,
             discrete_contact_approximation="sap",
             contact_model="hydroelastic_with_fallback",
-            # Triangles: with polygons a piece resting in a bin once came back non-finite.
-            contact_surface_representation="triangle",
+            # Polygons: a third of the contact constraints of triangles, and twice the speed of
+            # a resting pile (README, Real-time factor).
+            contact_surface_representation="polygon",
         )
     )
     tray: TrayConfig = dataclasses.field(default_factory=TrayConfig)

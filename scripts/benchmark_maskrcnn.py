@@ -1,7 +1,8 @@
 """Mask R-CNN beside the colour methods (Table I, the batch shift, Sec. VI-B/C), and its speed.
 
     python scripts/benchmark_maskrcnn.py --root runs/datasets --runs runs \
-        [--experiments cu-cual,shift,al-cu-brass-lighting,stator] [--speed]
+        [--experiments cu-cual,shift,al-cu-brass-lighting,stator] [--epochs N] [--threads N]
+        [--speed]
 
 For each experiment it uses (generating if missing, with the colour benchmark's seeds) the
 preset datasets under --root, trains the `default` config on the train split with
@@ -69,6 +70,8 @@ def main() -> int:
     parser.add_argument("--out", default="runs/maskrcnn_benchmark")
     parser.add_argument("--experiments", default=",".join(EXPERIMENTS))
     parser.add_argument("--epochs", type=int, default=60)
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch threads for training (default: torch's own choice)")
     parser.add_argument("--speed", action="store_true")
     arguments = parser.parse_args()
     root, runs, out = (pathlib.Path(arguments.root), pathlib.Path(arguments.runs),
@@ -79,7 +82,8 @@ def main() -> int:
         title, train_name, test_name, focus = EXPERIMENTS[key]
         train, test = _Dataset(root, train_name), _Dataset(root, test_name)
         run = runs / f"maskrcnn-{train_name}"
-        TrainMaskRcnn(dataset=train, config_name="default", out=run, epochs=arguments.epochs)
+        TrainMaskRcnn(dataset=train, config_name="default", out=run, epochs=arguments.epochs,
+                      threads=arguments.threads)
         reports = [RunEvaluation(model="maskrcnn", dataset=test, train_dataset=None,
                                  out=out / f"{train_name}__{test_name}",
                                  load_model=run / "best.pt")]

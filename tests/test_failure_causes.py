@@ -45,18 +45,19 @@ SCENES = {
         "motion": {"push_length": 0.12, "push_brush_clearance": 0.0},
         "episode": {"script": [{"type": "push", "x": 0.45, "y": 0.18, "theta": math.pi / 2}]},
     },
-    # A copper piece with an aluminium fin (scrap seed 213) pinched near one end: it holds
-    # through the lift, swings about the pads and is flung out as the carry speeds up.
+    # A copper piece with an aluminium fin (scrap seed 213) pinched near one end, the pads
+    # askew: it holds through the lift, swings about the pads and is flung out as the carry
+    # speeds up.
     "dropped_in_transit": {
         "random_seed": 213,
         "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
-        "episode": {"script": [_Grasp(0.4308, 0.0, 1.5085, "CuAl")]},
+        "episode": {"script": [_Grasp(0.4308, 0.0, 1.45, "CuAl")]},
     },
-    # A bent copper tube fragment (scrap seed 16) grasped across its middle: a pad ends up
-    # between two of the piece's convex hulls, so the piece hangs on that pad when the pads
-    # open over the bin (seen in seeded episodes too; see README, Known limitations).
+    # A copper piece (scrap seed 23) grasped across its middle stays on a pad when the pads
+    # open over the bin (seen in seeded episodes too; see README, Known limitations). Found by
+    # trying seeds 16-23 at three grasp points each; x = 0.452 and 0.456 both stick.
     "stuck_to_gripper": {
-        "random_seed": 16,
+        "random_seed": 23,
         "scrap": {"longest_dimension_range": [0.04, 0.06]},
         "episode": {"script": [_Grasp(0.452, 0.0, 1.5015)]},
     },

@@ -1,5 +1,7 @@
 """Outcome judging and the oracle's choices on hand-made scenes."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
@@ -135,3 +137,16 @@ def test_oracle_pushes_when_pieces_touch():
 def test_oracle_sees_nothing_in_an_empty_tray():
     policy = OraclePolicy(OracleConfig(), MotionConfig())
     assert policy(_Observation([]), np.random.default_rng(0)) is None
+
+
+def test_oracle_does_not_repeat_a_push_that_moved_nothing():
+    policy = OraclePolicy(OracleConfig(), MotionConfig())
+    # Three touching pieces wedged in the tray's (+x, -y) corner: no push fits inside the tray.
+    wedged = _Observation([(470, 395, 500, 402), (470, 403, 500, 410), (470, 411, 500, 418)])
+    pushes = []
+    for stuck in range(3):
+        observation = dataclasses.replace(wedged, pushes_without_effect=stuck)
+        chosen = {policy(observation, np.random.default_rng(seed)) for seed in range(4)}
+        assert len(chosen) == 1 and isinstance(next(iter(chosen)), PushAction)
+        pushes.append(chosen.pop())
+    assert len(set(pushes)) == 3  # Each push that moved nothing is followed by another one.

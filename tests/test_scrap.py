@@ -31,6 +31,7 @@ from models.scrap import (
 )
 from models.scrap import generator as scrap_generator
 from models.scrap.body import BuildPieceBody
+from models.scrap.hulls import ComputeConvexHullMesh
 from models.scrap.pieces import SamplePieceDesign
 from models.scrap.tube import BuildTube, TubeDesign
 
@@ -243,7 +244,7 @@ def test_classes_sizes_and_files(all_class_pieces: list[ScrapPiece]) -> None:
             assert "\nvt " in text and "\nvn " in text and "\nmtllib " in text
         for hull_path in folder.glob("collision_*.obj"):
             vertices, faces = _ReadObj(hull_path)
-            assert len(vertices) < 100
+            assert len(vertices) <= ALL_CLASSES_CONFIG.max_hull_vertices
             _AssertClosedAndConsistent(vertices, faces)
             corners = vertices[faces]
             normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
@@ -364,6 +365,8 @@ appearance:
         ({"friction": -0.1}, 2, 0, "friction"),
         ({"longest_dimension_range": [0.005, 0.006]}, 2, 0, "too small"),
         ({"appearance": ScrapAppearance(oxidation=1.5)}, 2, 0, "oxidation"),
+        ({"max_hull_vertices": 3}, 2, 0, "max_hull_vertices"),
+        ({"max_hull_vertices": 12.5}, 2, 0, "max_hull_vertices"),
     ],
 )
 def test_bad_requests_raise_value_error(
@@ -373,3 +376,25 @@ def test_bad_requests_raise_value_error(
     with pytest.raises(ValueError, match=message):
         GenerateScrapPieces(config, count, seed, cache_dir=tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_capped_hull_keeps_the_extremes_inside_the_full_hull() -> None:
+    rng = np.random.default_rng(5)
+    # A bent tube's worth of points: a dense ring swept along a curve.
+    angles = rng.uniform(0, 2 * np.pi, 80)
+    along = rng.uniform(0, 0.04, 80)
+    points = np.column_stack([along, 0.006 * np.cos(angles) + 0.1 * along**2,
+                              0.006 * np.sin(angles)])
+    full = ComputeConvexHullMesh(points)
+    capped = ComputeConvexHullMesh(points, max_vertices=16)
+    assert len(full.vertices) > 16 and len(capped.vertices) == 16
+    _AssertClosedAndConsistent(capped.vertices, capped.faces)
+    # Its corners are corners of the full hull, so it lies inside it...
+    assert all(np.any(np.all(np.isclose(full.vertices, corner), axis=1))
+               for corner in capped.vertices)
+    # ...and it keeps the extremes: the extents within 10% and most of the volume.
+    np.testing.assert_allclose(np.ptp(capped.vertices, axis=0), np.ptp(full.vertices, axis=0),
+                               rtol=0.1)
+    assert ConvexHull(capped.vertices).volume > 0.75 * ConvexHull(full.vertices).volume
+    again = ComputeConvexHullMesh(points, max_vertices=16)
+    np.testing.assert_array_equal(again.vertices, capped.vertices)

@@ -113,8 +113,10 @@ def FitScale(design: PieceDesign, longest_dimension: float) -> float:
     )
 
 
-def BuildPieceBody(design: PieceDesign, longest_dimension: float) -> PieceBody:
-    """Builds the piece at the requested size and moves it into its principal frame.
+def BuildPieceBody(design: PieceDesign, longest_dimension: float,
+                   max_hull_vertices: int | None = None) -> PieceBody:
+    """Builds the piece at the requested size and moves it into its principal frame; each
+    convex hull keeps at most ``max_hull_vertices`` corners (all of them if None).
 
     Raises:
         RuntimeError: If the resulting inertia is not physically valid.
@@ -132,7 +134,8 @@ def BuildPieceBody(design: PieceDesign, longest_dimension: float) -> PieceBody:
         for part in parts
     )
     hulls = tuple(
-        ComputeConvexHullMesh(points) for part in body_parts for points in part.hull_point_sets
+        ComputeConvexHullMesh(points, max_vertices=max_hull_vertices)
+        for part in body_parts for points in part.hull_point_sets
     )
     body_properties, _, extents = _Measure(list(body_parts))
     # The body axes are principal: zero the rounding-level products of inertia.
@@ -151,10 +154,11 @@ def BuildPieceBody(design: PieceDesign, longest_dimension: float) -> PieceBody:
     )
 
 
-def RehullPieceBody(body: PieceBody, snap_pitch: float) -> PieceBody:
+def RehullPieceBody(body: PieceBody, snap_pitch: float,
+                    max_hull_vertices: int | None = None) -> PieceBody:
     """The body with its convex hulls recomputed from points snapped to ``snap_pitch``."""
     hulls = tuple(
-        ComputeConvexHullMesh(points, snap_pitch)
+        ComputeConvexHullMesh(points, snap_pitch, max_hull_vertices)
         for part in body.parts for points in part.hull_point_sets
     )
     return dataclasses.replace(body, hulls=hulls)

@@ -64,6 +64,12 @@ class ScrapConfig:
     rigid_hydroelastic_materials: list[str] = dataclasses.field(
         default_factory=lambda: ["aluminium"]
     )
+    # Most corners of one convex collision hull; a hull with more is simplified to the hull of
+    # this many of its corners, the extremes first (models/scrap/hulls.py). The cost of a
+    # hull's hydroelastic contact grows with its faces, and 16 keeps a tube fragment's section
+    # an octagon or better: a resting 20-piece pile simulates 1.8 times faster than with the
+    # full hulls (about 50 corners). README, Real-time factor. 0: every corner.
+    max_hull_vertices: int = 16
     # Prefix of the model names; pieces are named "<prefix>_000", "<prefix>_001", ...
     model_name_prefix: str = "scrap"
     # Side length in pixels of the square texture generated per material of a piece.
@@ -135,6 +141,10 @@ def ValidateScrapConfig(config: ScrapConfig) -> None:
     if config.hydroelastic_margin < 0.0:
         raise ValueError(f"hydroelastic_margin must be non-negative, got "
                          f"{config.hydroelastic_margin!r}")
+    if (isinstance(config.max_hull_vertices, bool) or not isinstance(config.max_hull_vertices, int)
+            or not (config.max_hull_vertices == 0 or config.max_hull_vertices >= 4)):
+        raise ValueError(f"max_hull_vertices must be 0 (every corner) or at least 4, got "
+                         f"{config.max_hull_vertices!r}")
     if not config.model_name_prefix or not config.model_name_prefix.isidentifier():
         raise ValueError(
             f"model_name_prefix must be a non-empty identifier, got {config.model_name_prefix!r}"

@@ -138,7 +138,8 @@ def _WritePiece(
         design = SamplePieceDesign(piece_class, geometry_rng)
         try:
             body = BuildPieceBody(design,
-                                  float(geometry_rng.uniform(low + margin, high - margin)))
+                                  float(geometry_rng.uniform(low + margin, high - margin)),
+                                  config.max_hull_vertices or None)
             break
         except ValueError:
             if attempt == MAX_DESIGN_ATTEMPTS - 1:
@@ -162,7 +163,7 @@ def _WritePiece(
     # a sliver face can make a degenerate field element. Such a piece gets coarser hulls.
     for snap_pitch in (None, *FALLBACK_SNAP_PITCHES):
         if snap_pitch is not None:
-            body = RehullPieceBody(body, snap_pitch)
+            body = RehullPieceBody(body, snap_pitch, config.max_hull_vertices or None)
         collisions = []
         for index, hull in enumerate(body.hulls):
             collisions.append(f"collision_{index}.obj")

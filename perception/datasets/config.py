@@ -67,6 +67,12 @@ class DatasetConfig:
     # Time step of the imaging plant, s: a drop only has to settle into resting poses (no
     # grasps), so it keeps a coarser step than the episode's ``plant_config.time_step``.
     time_step: float = 0.004
+    # Contact surfaces and hull corners of the imaging plant. The images only need resting
+    # poses, so they keep the full hulls and triangle surfaces they were made with before the
+    # episode's plant took cheaper ones (scrap.max_hull_vertices, plant_config): the shipped
+    # detector's dataset regenerates exactly. 0 corners: every corner of each hull.
+    contact_surface_representation: str = "triangle"
+    max_hull_vertices: int = 0
     # Fraction of the images (the last ones) that form the test split.
     test_fraction: float = 40.0 / 140.0
     # Pieces per image, [min, max] (integers, inclusive).
@@ -105,6 +111,13 @@ def ValidateDatasetConfig(config: DatasetConfig) -> None:
         raise ValueError(f"dataset.images must be a positive integer, got {config.images!r}")
     if not config.time_step > 0:
         raise ValueError(f"dataset.time_step must be positive, got {config.time_step!r}")
+    if config.contact_surface_representation not in ("triangle", "polygon"):
+        raise ValueError(f"dataset.contact_surface_representation must be triangle or polygon, "
+                         f"got {config.contact_surface_representation!r}")
+    if (isinstance(config.max_hull_vertices, bool) or not isinstance(config.max_hull_vertices, int)
+            or not (config.max_hull_vertices == 0 or config.max_hull_vertices >= 4)):
+        raise ValueError(f"dataset.max_hull_vertices must be 0 (every corner) or at least 4, "
+                         f"got {config.max_hull_vertices!r}")
     if not 0.0 <= config.test_fraction < 1.0:
         raise ValueError(f"dataset.test_fraction must be in [0, 1), got {config.test_fraction!r}")
     _Range("dataset.pieces_per_image", config.pieces_per_image, low=1, high=40)

@@ -89,8 +89,15 @@ def _Fingerprint(scenario: Scenario, images: int, seed: int) -> str:
     fields = yaml.safe_load(yaml_dump_typed(scenario))
     for name in _NOT_IMAGING_FIELDS:
         fields.pop(name, None)
-    # The images are made with the dataset's time step, not the episode's.
-    fields["plant_config"]["time_step"] = fields["dataset"].pop("time_step")
+    # The images are made with the dataset's physics, not the episode's. Full hulls (0), as
+    # every dataset had before hulls could be capped, hash as they did then.
+    dataset = fields["dataset"]
+    fields["plant_config"]["time_step"] = dataset.pop("time_step")
+    fields["plant_config"]["contact_surface_representation"] = dataset.pop(
+        "contact_surface_representation")
+    fields["scrap"]["max_hull_vertices"] = dataset.pop("max_hull_vertices")
+    if fields["scrap"]["max_hull_vertices"] == 0:
+        del fields["scrap"]["max_hull_vertices"]
     text = json.dumps(fields, sort_keys=True) + f"\nimages={images}\nseed={seed}\n"
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
@@ -124,7 +131,8 @@ def GenerateImage(scenario: Scenario, seed: int, index: int, work_dir: pathlib.P
     layout = StationLayoutFromScenario(scenario)
     X_WCamera = JitterCameraPose(layout.X_WCamera, config.camera_jitter, rng)
     pieces = GenerateScrapPieces(
-        dataclasses.replace(scenario.scrap, appearance=appearance), count, rng,
+        dataclasses.replace(scenario.scrap, appearance=appearance,
+                            max_hull_vertices=config.max_hull_vertices), count, rng,
         cache_dir=work_dir,
     )
     drop_scenario = dataclasses.replace(

@@ -34,6 +34,8 @@ class Observation:
         workspace: The tray bounds.
         action_index: How many actions the episode has taken so far.
         last_grasp_failed: Whether the previous grasp earned no reward.
+        pushes_without_effect: How many of the latest actions in a row were pushes that moved
+            no piece.
         rgb_image: The colour image (height x width x 3, uint8), if the policy is given one.
     """
 
@@ -44,6 +46,7 @@ class Observation:
     action_index: int
     last_grasp_failed: bool
     rgb_image: np.ndarray | None = None
+    pushes_without_effect: int = 0
 
 
 class Policy(Protocol):

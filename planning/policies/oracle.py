@@ -168,9 +168,15 @@ class OraclePolicy:
 
     def _Push(self, pieces: list[SeenPiece], observation: Observation,
               rng: np.random.Generator) -> PushAction:
-        """Sweep through the largest cluster from a free start point, towards the tray."""
+        """Sweep through the largest cluster from a free start point, towards the tray.
+
+        After pushes that moved nothing (a cluster wedged in a corner), the next cluster in
+        size order is pushed, or the next of the pushes that reach past the tray, so the
+        oracle does not repeat a push that failed.
+        """
         clusters = ClusterPieces(pieces, link_distance=self._oracle.isolation_clearance)
-        cluster = clusters[0]
+        stuck = observation.pushes_without_effect
+        cluster = clusters[stuck % len(clusters)]
         cluster_xy = np.vstack([pieces[i].xy for i in cluster])
         all_xy = np.vstack([piece.xy for piece in pieces])
         center = cluster_xy.mean(axis=0)
@@ -196,7 +202,10 @@ class OraclePolicy:
         if valid:
             return valid[int(rng.integers(len(valid)))]
         if fallback:
-            return max(fallback, key=lambda item: item[0])[1]
+            # The push ending nearest the tray's middle; after pushes that moved nothing, the
+            # next nearest in turn (the scene is as it was, so the failed one is not redone).
+            ranked = sorted(fallback, key=lambda item: -item[0])
+            return ranked[stuck % len(ranked)][1]
         direction = np.array(workspace.center) - center
         angle = float(np.arctan2(direction[1], direction[0]))
         return PushAction(x=float(center[0]), y=float(center[1]), theta=angle)
