@@ -80,6 +80,11 @@ class PlannerState:
     done_reason: str | None = None
 
 
+# The brush stands (its body z axis within 20 degrees of the world's) in its holder and in
+# the pads; lower, it has fallen over.
+BRUSH_STANDING_COSINE = float(np.cos(np.deg2rad(20.0)))
+
+
 class Planner(LeafSystem):
     """Asks the policy for actions and executes them as motion plans.
 
@@ -267,6 +272,10 @@ class Planner(LeafSystem):
             plan = PlanGrasp(action, time, state.X_WT_hold, self._geometry)
         else:
             X_WBrush = self._body_poses.Eval(context)[self._brush_body_index]
+            if X_WBrush.rotation().matrix()[2, 2] < BRUSH_STANDING_COSINE:
+                # The brush fell (knocked out of the pads by a push): the primitive fetches it
+                # standing in its holder only, so no push can follow.
+                return dataclasses.replace(state, mode=Mode.DONE, done_reason="brush_lost")
             plan = PlanPush(action, time, state.X_WT_hold, X_WBrush, self._geometry)
         return dataclasses.replace(
             state, mode=Mode.EXECUTING, mode_start_time=time, plan=plan, action=action,
