@@ -13,7 +13,7 @@ from planning.actions import GraspAction, Outcome, PushAction
 from planning.judge import JudgeAction, Region, TrackedPiece, WorkspaceRegions
 from planning.motion import ClosingAxisAngle, MotionBuilder, TopDownGripperPose
 from planning.policies.base import Observation, WorkspaceBounds
-from planning.policies.oracle import OraclePolicy
+from planning.policies.oracle import BRUSH_HALF_WIDTH, OraclePolicy
 from scrapsort.scenario import MotionConfig, OracleConfig
 
 PIECES = [TrackedPiece("a", "Cu", 1), TrackedPiece("b", "CuAl", 2)]
@@ -150,3 +150,7 @@ def test_oracle_does_not_repeat_a_push_that_moved_nothing():
         assert len(chosen) == 1 and isinstance(next(iter(chosen)), PushAction)
         pushes.append(chosen.pop())
     assert len(set(pushes)) == 3  # Each push that moved nothing is followed by another one.
+    for push in pushes:  # The brush comes down inside the tray, not on a wall.
+        direction = np.array([np.cos(push.theta), np.sin(push.theta)])
+        run_up = np.array([push.x, push.y]) - MotionConfig().push_run_up * direction
+        assert WORKSPACE.Contains(run_up, margin=BRUSH_HALF_WIDTH)[0]

@@ -196,7 +196,9 @@ class OraclePolicy:
             push = PushAction(x=float(start[0]), y=float(start[1]), theta=float(angle))
             if inside and not landing.any():
                 valid.append(push)
-            elif not landing.any():
+            elif not landing.any() and workspace.Contains(run_up, margin=BRUSH_HALF_WIDTH)[0]:
+                # The sweep may run past the tray, but the brush comes down inside it: landing
+                # on a wall knocks the brush out of the pads.
                 toward_center = -np.linalg.norm(end - np.array(workspace.center))
                 fallback.append((toward_center, push))
         if valid:
