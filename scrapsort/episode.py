@@ -23,6 +23,7 @@ from diagrams.sorting import (
     SetSortingInitialState,
     WorkspaceRegionsFromScenario,
 )
+from diagrams.spin_limit import SpinLimiter
 from planning.actions import ActionRecord, Outcome
 from planning.judge import HELD, OUT, TRAY, PiecePositions
 from planning.planner import Mode
@@ -64,6 +65,10 @@ class EpisodeSummary:
     pieces_per_class: dict[str, int] = dataclasses.field(default_factory=dict)
     # Mean share of the pieces asleep (diagrams/sleeping.py), None with sleeping off.
     sleeping_fraction: float | None = None
+    # Times a piece's spin was cut to max_piece_angular_speed (diagrams/spin_limit.py), and the
+    # fastest spin seen at a check, rad/s.
+    spin_limit_interventions: int = 0
+    fastest_piece_spin: float = 0.0
 
 
 def _WriteAtomically(path: pathlib.Path, text: str) -> None:
@@ -117,21 +122,23 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
     wall_start = time.perf_counter()
     simulator.Initialize()
     sleeper = None
+    piece_bodies = [piece.body_index for piece in setup.tracked_pieces]
     if scenario.sleep.enabled:
         sleeper = MakePieceSleeper(
-            setup.plant, setup.station.GetSubsystemByName("scene_graph"),
-            [piece.body_index for piece in setup.tracked_pieces], scenario.sleep)
+            setup.plant, setup.station.GetSubsystemByName("scene_graph"), piece_bodies,
+            scenario.sleep)
+    spin_limiter = SpinLimiter(setup.plant, piece_bodies, scenario.max_piece_angular_speed)
     written = 0
     journal_path = out_dir / "episode.jsonl"
     with journal_path.open("w") as journal:
         while True:
             target = context.get_time() + PROGRESS_INTERVAL
-            if sleeper is None:
-                simulator.AdvanceTo(target)
-            while context.get_time() < target and sleeper is not None:
+            while context.get_time() < target:
                 simulator.AdvanceTo(min(target, context.get_time()
                                         + scenario.sleep.check_interval))
-                sleeper.Update(context)
+                spin_limiter.Apply(context)
+                if sleeper is not None:
+                    sleeper.Update(context)
             state = setup.planner.GetPlannerState(planner_context)
             for record in state.records[written:]:
                 entry = dataclasses.asdict(record)
@@ -160,6 +167,9 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
     locations = [regions.Locate(p) for p in positions]
     summary = _Summarize(scenario, state.records, setup.tracked_pieces, locations,
                          end_reason, sim_time, wall_time)
+    summary = dataclasses.replace(
+        summary, spin_limit_interventions=spin_limiter.interventions,
+        fastest_piece_spin=round(spin_limiter.fastest_spin, 1))
     if sleeper is not None:
         summary = dataclasses.replace(
             summary, sleeping_fraction=round(sleeper.Statistics().sleeping_fraction, 3))

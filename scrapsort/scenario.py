@@ -243,7 +243,8 @@ class SleepConfig:
     # in ``check_interval``.
     tool_distance: float = 0.04
     piece_distance: float = 0.01
-    # How often the episode runner revisits who sleeps, s of simulated time.
+    # How often the episode runner revisits who sleeps (and limits the pieces' spin, see
+    # ``max_piece_angular_speed``), s of simulated time.
     check_interval: float = 0.02
 
 
@@ -283,6 +284,10 @@ class Scenario:
     motion: MotionConfig = dataclasses.field(default_factory=MotionConfig)
     oracle: OracleConfig = dataclasses.field(default_factory=OracleConfig)
     sleep: SleepConfig = dataclasses.field(default_factory=SleepConfig)
+    # Fastest spin of a scrap piece, rad/s; faster spins are scaled down to it every
+    # ``sleep.check_interval`` (diagrams/spin_limit.py: the discrete step's explicit gyroscopic
+    # term otherwise spins a kicked slender piece up until the state is not finite). 0: none.
+    max_piece_angular_speed: float = 100.0
     perception: PerceptionConfig = dataclasses.field(default_factory=PerceptionConfig)
     episode: EpisodeConfig = dataclasses.field(default_factory=EpisodeConfig)
     # Synthetic image datasets (``scrapsort dataset``): counts, spreads, randomization.
@@ -410,6 +415,9 @@ def ValidateScenario(scenario: Scenario) -> None:
                  "piece_distance", "check_interval"):
         if not getattr(sleep, name) > 0:
             raise UserInputError(f"sleep.{name} must be positive, got {getattr(sleep, name)}")
+    if not scenario.max_piece_angular_speed >= 0.0:
+        raise UserInputError(f"max_piece_angular_speed must be 0 (no limit) or positive, got "
+                             f"{scenario.max_piece_angular_speed}")
     if not 20.0 <= scenario.gripper.grip_force <= 235.0:
         raise UserInputError("gripper.grip_force must be within the 2F-85's 20 to 235 N")
     if len(scenario.arm.home_positions) != 6:
