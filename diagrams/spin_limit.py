@@ -41,13 +41,15 @@ class SpinLimiter:
         """Limits every piece's spin; returns how many pieces were slowed."""
         if self._max_angular_speed <= 0.0:
             return 0
-        context = self._plant.GetMyMutableContextFromRoot(root_context)
+        # Read through the const context; ask for the mutable one (which marks every cached
+        # result of the plant's state stale) only for a piece that needs changing.
+        context = self._plant.GetMyContextFromRoot(root_context)
         slowed = 0
         for body in self._bodies:
             if body.is_locked(context):
                 continue
             if body.EvalPoseInWorld(context).translation()[2] < -LOST_DEPTH:
-                body.Lock(context)
+                body.Lock(self._plant.GetMyMutableContextFromRoot(root_context))
                 continue
             V_WB = body.EvalSpatialVelocityInWorld(context)
             w_WB = V_WB.rotational()
@@ -56,8 +58,8 @@ class SpinLimiter:
             if not speed > self._max_angular_speed:
                 continue
             self._plant.SetFreeBodySpatialVelocity(
-                context, body, SpatialVelocity(w_WB * (self._max_angular_speed / speed),
-                                               V_WB.translational()))
+                self._plant.GetMyMutableContextFromRoot(root_context), body,
+                SpatialVelocity(w_WB * (self._max_angular_speed / speed), V_WB.translational()))
             slowed += 1
         self.interventions += slowed
         return slowed

@@ -1,25 +1,34 @@
 """Files written whole or not at all: a temporary file in the same folder, synced, renamed."""
 
+import contextlib
 import os
 import pathlib
 import tempfile
 
-import torch
 
-
-def SaveTorchAtomically(path: pathlib.Path, payload: dict) -> None:
-    """``torch.save`` of ``payload`` to ``path``; a crash leaves the old file or none."""
+@contextlib.contextmanager
+def OpenAtomically(path: pathlib.Path, mode: str = "wb", **open_arguments):
+    """A stream to a temporary file beside ``path``; on a clean exit it is synced and renamed
+    onto ``path``, on an error removed, so ``path`` holds the old file or the whole new one."""
     path = pathlib.Path(path)
     descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
     try:
-        with os.fdopen(descriptor, "wb") as stream:
-            torch.save(payload, stream)
+        with os.fdopen(descriptor, mode, **open_arguments) as stream:
+            yield stream
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(temporary, path)
     except BaseException:
         pathlib.Path(temporary).unlink(missing_ok=True)
         raise
+
+
+def SaveTorchAtomically(path: pathlib.Path, payload: dict) -> None:
+    """``torch.save`` of ``payload`` to ``path``; a crash leaves the old file or none."""
+    import torch
+
+    with OpenAtomically(path) as stream:
+        torch.save(payload, stream)
 
 
 def LoadTorchPayload(path: pathlib.Path, *, file_format: str, version: int, what: str,
@@ -29,6 +38,8 @@ def LoadTorchPayload(path: pathlib.Path, *, file_format: str, version: int, what
     Raises ``error_type`` with one line naming the file when it is missing, unreadable or of
     another kind; ``what`` names the kind ("Mask R-CNN checkpoint").
     """
+    import torch
+
     path = pathlib.Path(path)
     if not path.is_file():
         raise error_type(f"{path}: {what} file is missing")
@@ -58,10 +69,7 @@ def WriteCsvAtomically(path: pathlib.Path, fieldnames, rows: list[dict]) -> None
     """Writes ``rows`` (dicts; missing fields left empty) as a CSV with a header."""
     import csv
 
-    path = pathlib.Path(path)
-    temporary = path.with_name(f".{path.name}.partial")
-    with temporary.open("w", newline="") as stream:
+    with OpenAtomically(path, "w", newline="") as stream:
         writer = csv.DictWriter(stream, fieldnames=fieldnames)
         writer.writeheader()
         writer.writerows(rows)
-    os.replace(temporary, path)

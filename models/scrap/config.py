@@ -89,6 +89,13 @@ def _RequireUnitInterval(name: str, value: float) -> None:
         raise ValueError(f"{name} must be in [0, 1], got {value!r}")
 
 
+def ValidateHullVertexCap(name: str, value: int) -> None:
+    """Raises ValueError unless ``value`` is a usable cap on a hull's corners (0: none)."""
+    if (isinstance(value, bool) or not isinstance(value, int)
+            or not (value == 0 or value >= 4)):
+        raise ValueError(f"{name} must be 0 (every corner) or at least 4, got {value!r}")
+
+
 def ValidateScrapAppearance(appearance: ScrapAppearance) -> None:
     """Raises ValueError with a one-line message if ``appearance`` is not usable."""
     if len(appearance.tint) != 3:
@@ -141,10 +148,7 @@ def ValidateScrapConfig(config: ScrapConfig) -> None:
     if config.hydroelastic_margin < 0.0:
         raise ValueError(f"hydroelastic_margin must be non-negative, got "
                          f"{config.hydroelastic_margin!r}")
-    if (isinstance(config.max_hull_vertices, bool) or not isinstance(config.max_hull_vertices, int)
-            or not (config.max_hull_vertices == 0 or config.max_hull_vertices >= 4)):
-        raise ValueError(f"max_hull_vertices must be 0 (every corner) or at least 4, got "
-                         f"{config.max_hull_vertices!r}")
+    ValidateHullVertexCap("max_hull_vertices", config.max_hull_vertices)
     if not config.model_name_prefix or not config.model_name_prefix.isidentifier():
         raise ValueError(
             f"model_name_prefix must be a non-empty identifier, got {config.model_name_prefix!r}"

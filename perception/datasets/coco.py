@@ -8,14 +8,13 @@ point at images that exist, and the dataset was finished.
 
 import dataclasses
 import json
-import os
 import pathlib
-import tempfile
 
 import cv2
 import numpy as np
 from pycocotools import mask as mask_utils
 
+from scrapsort.atomic_files import OpenAtomically
 from scrapsort.errors import UserInputError
 
 MANIFEST_FILE_NAME = "dataset.json"
@@ -50,16 +49,8 @@ def DecodeSegmentation(segmentation, height: int, width: int) -> np.ndarray:
 
 def WriteJsonAtomically(path: pathlib.Path, data) -> None:
     """Writes JSON to a temporary file beside ``path`` and renames it into place."""
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(descriptor, "w") as stream:
-            json.dump(data, stream, indent=1, sort_keys=True)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        pathlib.Path(temporary).unlink(missing_ok=True)
-        raise
+    with OpenAtomically(path, "w") as stream:
+        json.dump(data, stream, indent=1, sort_keys=True)
 
 
 def WritePngAtomically(path: pathlib.Path, image: np.ndarray) -> None:
@@ -68,9 +59,8 @@ def WritePngAtomically(path: pathlib.Path, image: np.ndarray) -> None:
     ok, encoded = cv2.imencode(".png", array)
     if not ok:
         raise RuntimeError(f"could not encode {path}")
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_bytes(encoded.tobytes())
-    os.replace(temporary, path)
+    with OpenAtomically(path) as stream:
+        stream.write(encoded.tobytes())
 
 
 @dataclasses.dataclass(frozen=True)

@@ -7,6 +7,8 @@ a plain type with a default. Ranges are ``[min, max]`` and are drawn uniformly p
 import dataclasses
 import math
 
+from models.scrap.config import ValidateHullVertexCap
+
 # How the pieces of one image are spread over the tray.
 SPREAD_SPARSE = "sparse"  # Scattered over the whole tray, apart from each other.
 SPREAD_TOUCHING = "touching"  # One layer, packed close so that pieces touch.
@@ -114,10 +116,7 @@ def ValidateDatasetConfig(config: DatasetConfig) -> None:
     if config.contact_surface_representation not in ("triangle", "polygon"):
         raise ValueError(f"dataset.contact_surface_representation must be triangle or polygon, "
                          f"got {config.contact_surface_representation!r}")
-    if (isinstance(config.max_hull_vertices, bool) or not isinstance(config.max_hull_vertices, int)
-            or not (config.max_hull_vertices == 0 or config.max_hull_vertices >= 4)):
-        raise ValueError(f"dataset.max_hull_vertices must be 0 (every corner) or at least 4, "
-                         f"got {config.max_hull_vertices!r}")
+    ValidateHullVertexCap("dataset.max_hull_vertices", config.max_hull_vertices)
     if not 0.0 <= config.test_fraction < 1.0:
         raise ValueError(f"dataset.test_fraction must be in [0, 1), got {config.test_fraction!r}")
     _Range("dataset.pieces_per_image", config.pieces_per_image, low=1, high=40)
