@@ -171,6 +171,12 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
         for geometry in plant.GetCollisionGeometriesForBody(
             plant.get_body(BodyIndex(piece.body_index)))
     }
+    # The tray's walls (not its floor, which the fingertips skim by design).
+    inspector = station.GetSubsystemByName("scene_graph").model_inspector()
+    tray = plant.GetBodyByName("tray", plant.GetModelInstanceByName("tray"))
+    wall_geometry_bodies = {geometry: int(tray.index())
+                            for geometry in plant.GetCollisionGeometriesForBody(tray)
+                            if "wall" in inspector.GetName(geometry)}
     tcp_frame = plant.GetFrameByName(TCP_FRAME_NAME, gripper)
     brush = plant.GetBodyByName("brush")
     geometry = PrimitiveGeometry(
@@ -185,6 +191,7 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
         Planner(pieces=tracked, finger_bodies={int(finger.index()) for finger in fingers},
                 finger_geometries=finger_geometries,
                 piece_geometry_bodies=piece_geometry_bodies,
+                wall_geometry_bodies=wall_geometry_bodies,
                 brush_body_index=int(brush.index()),
                 tcp_body_index=int(tcp_frame.body().index()),
                 X_BT=tcp_frame.GetFixedPoseInBodyFrame(),

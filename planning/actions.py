@@ -44,18 +44,18 @@ class Outcome(enum.Enum):
     DROPPED_IN_TRANSIT = "dropped_in_transit"  # Held after the lift, lost before the release.
     STUCK_TO_GRIPPER = "stuck_to_gripper"  # Still on the pads when they opened over the bin.
     MISSED = "missed"  # Nothing between the pads after closing.
-    COLLISION = "collision"  # The fingers landed on a piece and grasped nothing.
+    COLLISION = "collision"  # The fingers landed on a piece or a tray wall; nothing grasped.
     PUSHED = "pushed"  # A push moved pieces and none left the workspace.
     PUSHED_OUT = "pushed_out"  # Pieces left the workspace during the action.
     NO_EFFECT = "no_effect"  # A push that moved no piece.
-    UNREACHABLE = "unreachable"  # Differential IK could not follow the motion.
+    UNREACHABLE = "unreachable"  # Differential IK could not follow the reach to the piece.
     TIMEOUT = "timeout"  # The episode's time budget ran out during the action.
 
 
 # The fixed taxonomy of failure causes (ActionRecord.failure_cause), in report order.
 FAILURE_CAUSES = (
     "missed",  # Nothing between the pads after closing.
-    "collision",  # The fingers landed on a piece.
+    "collision",  # The fingers landed on a piece or a tray wall.
     "dropped_in_transit",  # Held after the lift, slipped or dropped before the bin.
     "stuck_to_gripper",  # Still on the pads after the release.
     "multi_pick",  # Several pieces carried into a bin at once.

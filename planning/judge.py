@@ -76,34 +76,30 @@ def MaximumPieceSpeed(body_velocities, pieces: list[TrackedPiece]) -> float:
 
 
 def FingerContactForces(contact_results: ContactResults, finger_geometries: set,
-                        piece_geometry_bodies: dict, finger_bodies: set[int],
-                        piece_bodies: set[int]) -> dict[int, float]:
-    """The largest finger contact force on each touched piece body, N.
+                        geometry_bodies: dict) -> dict[int, float]:
+    """The largest finger contact force on each touched body, N.
 
-    Hydroelastic patches are matched by geometry id; point contacts (the fallback) by body.
+    Contacts (hydroelastic patches and point pairs alike) are matched by geometry id: a
+    finger geometry against one of ``geometry_bodies`` (geometry id -> body index), such as
+    the pieces' or the tray walls'.
     """
     forces: dict[int, float] = {}
 
-    def Add(body: int, force: float) -> None:
-        forces[body] = max(forces.get(body, 0.0), force)
+    def Add(ids: set, force: float) -> None:
+        if ids & finger_geometries:
+            for geometry in ids:
+                if geometry in geometry_bodies:
+                    body = geometry_bodies[geometry]
+                    forces[body] = max(forces.get(body, 0.0), force)
 
     for i in range(contact_results.num_hydroelastic_contacts()):
         info = contact_results.hydroelastic_contact_info(i)
         surface = info.contact_surface()
-        ids = {surface.id_M(), surface.id_N()}
-        if ids & finger_geometries:
-            for geometry in ids:
-                if geometry in piece_geometry_bodies:
-                    Add(piece_geometry_bodies[geometry],
-                        float(np.linalg.norm(info.F_Ac_W().translational())))
+        Add({surface.id_M(), surface.id_N()}, float(np.linalg.norm(info.F_Ac_W().translational())))
     for i in range(contact_results.num_point_pair_contacts()):
         info = contact_results.point_pair_contact_info(i)
-        a, b = int(info.bodyA_index()), int(info.bodyB_index())
-        force = float(np.linalg.norm(info.contact_force()))
-        if a in finger_bodies and b in piece_bodies:
-            Add(b, force)
-        elif b in finger_bodies and a in piece_bodies:
-            Add(a, force)
+        pair = info.point_pair()
+        Add({pair.id_A, pair.id_B}, float(np.linalg.norm(info.contact_force())))
     return forces
 
 
@@ -125,8 +121,10 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
     """Classifies one action's outcome from the pieces' locations before and after it.
 
     An action cut short by the episode's time budget is a timeout; one during which the tcp
-    strayed more than ``unreachable_error`` from its commanded pose and that achieved nothing
-    is unreachable (differential IK could not follow the motion).
+    strayed more than ``unreachable_error`` from its commanded pose while reaching for the
+    piece (``tracking_error``) and that achieved nothing is unreachable (differential IK could
+    not follow the motion). ``approach_contact_force`` counts the fingers' contact with pieces
+    and with the tray walls before the pads close.
     """
     judgement = _JudgeAction(action_type, pieces, locations_before, locations_after,
                              positions_before, positions_after, held_after_lift,

@@ -36,9 +36,14 @@ from scrapsort.scenario import EpisodeConfig
 COLLISION_FORCE = 2.0
 # Shortest wait after an action before judging it, s.
 MINIMUM_SETTLE_WAIT = 0.2
-# A tcp farther than this from its commanded position during an action that achieved nothing
-# means differential IK could not follow the motion (out of reach, joint limits), m.
+# A tcp farther than this from its commanded position, while it reaches for the action's
+# contact, during an action that achieved nothing means differential IK could not follow the
+# motion (out of reach, joint limits), m.
 UNREACHABLE_TRACKING_ERROR = 0.03
+# The phase whose end closes an action's reach: the tcp's tracking error counts until then
+# (later, on the fast moves to a bin and home, the arm lags at its joint speed limit without
+# that saying anything about the action), and so does its finger contact with the tray.
+REACH_PHASE = {"grasp": "close", "push": "sweep"}
 
 
 class Mode(enum.Enum):
@@ -61,6 +66,7 @@ class PlannerState:
     locations_before: tuple[str, ...] = ()
     positions_before: np.ndarray | None = None
     peak_force: float = 0.0
+    # The largest finger contact force on a piece or a tray wall before the pads close, N.
     approach_force: float = 0.0
     width_at_close: float | None = None
     width_after_lift: float | None = None
@@ -68,7 +74,8 @@ class PlannerState:
     # Pieces still in the air when the pads have opened over the bin (None until then).
     held_after_release: tuple[str, ...] | None = None
     # Finger contact force at the top of the lift, and the held pieces' poses in the finger
-    # frame then; the largest slip since; finger forces by piece body; tcp tracking error.
+    # frame then; the largest slip since; finger forces by piece body; the tcp's largest
+    # tracking error while it reaches (REACH_PHASE).
     force_at_lift: float | None = None
     X_FPieces_lift: tuple[tuple[int, RigidTransform], ...] = ()  # (body index, X_FP).
     slip: float | None = None
@@ -76,6 +83,8 @@ class PlannerState:
     tracking_error: float = 0.0
     last_grasp_failed: bool = False
     pushes_without_effect: int = 0
+    # (x, y, theta) of the grasps that failed since an action last moved a piece.
+    failed_grasps_on_scene: tuple[tuple[float, float, float], ...] = ()
     records: tuple[ActionRecord, ...] = ()
     done_reason: str | None = None
 
@@ -99,16 +108,17 @@ class Planner(LeafSystem):
     """
 
     def __init__(self, *, pieces: list[TrackedPiece], finger_bodies: set[int],
-                 finger_geometries: set, piece_geometry_bodies: dict, brush_body_index: int,
+                 finger_geometries: set, piece_geometry_bodies: dict,
+                 wall_geometry_bodies: dict, brush_body_index: int,
                  tcp_body_index: int, X_BT: RigidTransform,
                  regions: WorkspaceRegions, geometry: PrimitiveGeometry, episode: EpisodeConfig,
                  initial_settle_time: float):
         super().__init__()
         self._pieces = list(pieces)
-        self._piece_bodies = {piece.body_index for piece in pieces}
-        self._finger_bodies = set(finger_bodies)
         self._finger_geometries = set(finger_geometries)
         self._piece_geometry_bodies = dict(piece_geometry_bodies)
+        # The tray walls' collision geometries (by body): fingers landing on a wall collide.
+        self._wall_geometry_bodies = dict(wall_geometry_bodies)
         self._tcp_body_index = tcp_body_index
         self._X_BT = X_BT
         self._left_finger_index = min(finger_bodies)
@@ -172,7 +182,8 @@ class Planner(LeafSystem):
     def _CalcRequest(self, context, output) -> None:
         state = self.GetPlannerState(context)
         output.set_value(PolicyRequest(state.action_index, state.last_grasp_failed,
-                                       state.pushes_without_effect))
+                                       state.pushes_without_effect,
+                                       state.failed_grasps_on_scene))
 
     # The state machine.
     def _Update(self, context, abstract_state) -> None:
@@ -191,21 +202,25 @@ class Planner(LeafSystem):
         plan = state.plan
         contacts = self._contact_results.Eval(context)
         forces = FingerContactForces(contacts, self._finger_geometries,
-                                     self._piece_geometry_bodies, self._finger_bodies,
-                                     self._piece_bodies)
+                                     self._piece_geometry_bodies)
         force = max(forces.values(), default=0.0)
         by_body = dict(state.forces_by_body)
         for body, value in forces.items():
             by_body[body] = max(by_body.get(body, 0.0), value)
         poses = self._body_poses.Eval(context)
-        X_WT = poses[self._tcp_body_index].multiply(self._X_BT)
-        error = float(np.linalg.norm(X_WT.translation() - plan.PoseAt(time).translation()))
         updates = {"peak_force": max(state.peak_force, force),
-                   "forces_by_body": tuple(sorted(by_body.items())),
-                   "tracking_error": max(state.tracking_error, error)}
+                   "forces_by_body": tuple(sorted(by_body.items()))}
+        reach = plan.phases.get(REACH_PHASE[_ActionType(state.action)])
+        if reach is None or time <= reach[1]:
+            X_WT = poses[self._tcp_body_index].multiply(self._X_BT)
+            error = float(np.linalg.norm(X_WT.translation() - plan.PoseAt(time).translation()))
+            updates["tracking_error"] = max(state.tracking_error, error)
         close = plan.phases.get("close")
         if close is not None and time < close[0]:
-            updates["approach_force"] = max(state.approach_force, force)
+            wall_force = max(FingerContactForces(
+                contacts, self._finger_geometries, self._wall_geometry_bodies).values(),
+                default=0.0)
+            updates["approach_force"] = max(state.approach_force, force, wall_force)
         width = float(self._gripper_width.Eval(context)[0])
         if close is not None and time >= close[1] and state.width_at_close is None:
             updates["width_at_close"] = width
@@ -289,7 +304,7 @@ class Planner(LeafSystem):
     def _RecordOutcome(self, state: PlannerState, time: float, positions: np.ndarray,
                        locations: tuple[str, ...], timed_out: bool = False) -> PlannerState:
         action = state.action
-        action_type = "grasp" if isinstance(action, GraspAction) else "push"
+        action_type = _ActionType(action)
         judgement = JudgeAction(
             action_type=action_type, pieces=self._pieces,
             locations_before=list(state.locations_before), locations_after=list(locations),
@@ -331,11 +346,20 @@ class Planner(LeafSystem):
             last_grasp_failed = judgement.outcome != Outcome.SORTED_CORRECTLY
         pushes_without_effect = (state.pushes_without_effect + 1
                                  if judgement.outcome == Outcome.NO_EFFECT else 0)
+        failed_grasps = state.failed_grasps_on_scene
+        if judgement.pieces_moved:
+            failed_grasps = ()
+        elif action_type == "grasp" and judgement.outcome != Outcome.SORTED_CORRECTLY:
+            failed_grasps = failed_grasps + ((action.x, action.y, action.theta),)
         return dataclasses.replace(
             state, action=None, plan=None, action_index=state.action_index + 1,
             last_grasp_failed=last_grasp_failed, pushes_without_effect=pushes_without_effect,
-            records=state.records + (record,),
+            failed_grasps_on_scene=failed_grasps, records=state.records + (record,),
         )
+
+
+def _ActionType(action: Action) -> str:
+    return "grasp" if isinstance(action, GraspAction) else "push"
 
 
 def _Clutter(action: Action, positions: np.ndarray, locations) -> dict[str, int]:

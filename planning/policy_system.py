@@ -19,6 +19,8 @@ class PolicyRequest:
     last_grasp_failed: bool
     # Pushes in a row, up to now, that moved no piece.
     pushes_without_effect: int = 0
+    # (x, y, theta) of the grasps that failed since an action last moved a piece.
+    failed_grasps_on_scene: tuple[tuple[float, float, float], ...] = ()
 
 
 class PolicySystem(LeafSystem):
@@ -73,6 +75,7 @@ class PolicySystem(LeafSystem):
             action_index=request.action_index,
             last_grasp_failed=request.last_grasp_failed,
             pushes_without_effect=request.pushes_without_effect,
+            failed_grasps_on_scene=request.failed_grasps_on_scene,
             rgb_image=rgb_image,
         )
         rng = np.random.default_rng([self._random_seed, 3, request.action_index])

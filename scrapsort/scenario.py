@@ -174,6 +174,11 @@ class PushGraspConfig:
     push_candidates: int = 32
     # Minimum mask area, pixels, of a detection that counts as a piece.
     minimum_mask_pixels: int = 30
+    # A grasp that failed on a scene that has not changed since would fail again: grasps
+    # within this distance (m) of it, at directions within this angle (rad) of its own, are
+    # not taken until an action moves a piece.
+    failed_grasp_exclusion_radius: float = 0.01
+    failed_grasp_exclusion_angle: float = 0.2
 
 
 @dataclasses.dataclass
@@ -408,6 +413,9 @@ def ValidateScenario(scenario: Scenario) -> None:
             raise UserInputError(f"episode.push_grasp.{name} must be within 0 to 1")
     if scenario.episode.push_grasp.push_candidates < 1:
         raise UserInputError("episode.push_grasp.push_candidates must be at least 1")
+    for name in ("failed_grasp_exclusion_radius", "failed_grasp_exclusion_angle"):
+        if not getattr(scenario.episode.push_grasp, name) >= 0.0:
+            raise UserInputError(f"episode.push_grasp.{name} must be 0 (none) or positive")
     if scenario.episode.max_actions < 1:
         raise UserInputError("episode.max_actions must be at least 1")
     sleep = scenario.sleep

@@ -97,3 +97,22 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
     if cause in ("wrong_bin", "multi_pick"):
         assert record["finger_force_at_lift"] > 1.0
         assert record["slip_during_transport"] < 0.01
+
+
+@pytest.mark.parametrize("x, theta, cause", [
+    # A finger lands on the top of the +x wall (x = 0.675): the descent and the closing stop.
+    (0.647, 1.9635, "collision"),
+    # A plain miss: nothing between the pads. The arm then lags at its joint speed limits on
+    # the way to the bin and home, by more than the unreachable threshold, which says nothing
+    # about the grasp: the tracking error counts only while the arm reaches for it.
+    (0.60, 1.9635, "missed"),
+])
+def test_grasps_by_the_wall_are_judged_by_what_the_fingers_met(x, theta, cause, tmp_path):
+    changes = {"episode": {"script": [_Grasp(x, -0.05, theta)]}}
+    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(_Merged(changes)))
+    RunEpisode(scenario, tmp_path, record_replay=False, show_progress=False)
+    (record,) = [json.loads(line) for line in
+                 (tmp_path / "episode.jsonl").read_text().splitlines()]
+    assert record["failure_cause"] == cause
+    assert record["peak_finger_contact_force"] == 0.0  # No piece was touched.
+    assert record["tracking_error"] < 0.03

@@ -16,6 +16,7 @@ from perception.detections import BoundingBox, Detection
 from planning.actions import ActionRecord, GraspAction, Outcome, PushAction
 from planning.gn.checkpoint import CheckpointError, LoadCheckpoint, SaveCheckpoint
 from planning.gn.config import CONFIGS
+from planning.gn.grasp_mask import ExclusionMask, WallClearMask
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import (
     FootprintKernelShape,
@@ -355,20 +356,27 @@ def test_multi_pick_rewards_and_push_outcomes():
 # Alg. 2 ---------------------------------------------------------------------------------------
 
 class _StubNetwork:
-    """A Grasp Network stand-in that always proposes one grasp with a chosen confidence."""
+    """A Grasp Network stand-in that always proposes one grasp with a chosen confidence.
+
+    Its score map holds that confidence at the grasp's cell and rotation, 0 elsewhere.
+    """
 
     config = TINY
     classes = CLASSES
 
     def __init__(self, confidence: float, xy=(0.45, 0.0), theta=0.3):
-        self._prediction = GraspPrediction(
-            x=float(xy[0]), y=float(xy[1]), theta=theta, confidence=confidence,
-            rotation_index=0, row=0, column=0, scores=np.zeros((16, 64, 64)))
+        self._confidence, self._xy, self._theta = confidence, xy, theta
         self.heightmaps: list[Heightmap] = []
 
     def Predict(self, heightmap: Heightmap) -> GraspPrediction:
         self.heightmaps.append(heightmap)
-        return self._prediction
+        row, column = (int(v) for v in np.round(heightmap.WorldToPixels(self._xy)[0]))
+        rotation = int(round(self._theta / (np.pi / TINY.num_rotations))) % TINY.num_rotations
+        scores = np.zeros((TINY.num_rotations, heightmap.size, heightmap.size))
+        scores[rotation, row, column] = self._confidence
+        return GraspPrediction(x=float(self._xy[0]), y=float(self._xy[1]), theta=self._theta,
+                               confidence=self._confidence, rotation_index=rotation, row=row,
+                               column=column, scores=scores)
 
 
 # A 40 x 8 mm Cu piece at the image centre, a CuAl one beside it (well apart).
@@ -500,3 +508,73 @@ def test_policy_system_passes_the_rgb_image_only_when_connected():
     system.GetOutputPort("action").Eval(context)
     assert seen[0] is None
     assert seen[1].shape == (6, 8, 3) and (seen[1] == 7).all()
+
+
+# Which grasps the policy may take -------------------------------------------------------------
+
+def test_wall_clear_mask_keeps_the_open_fingers_off_the_walls():
+    # The limits found by scripted grasps near the +x wall (x = 0.675) with the fingers 80 mm
+    # open: closing along x, x = 0.61 cleared it and x = 0.622 landed on it; closing along y,
+    # x = 0.6555 cleared it and x = 0.665 landed on it.
+    heightmap = HeightmapFromObservation(_Observation([]), CLASSES, size=224, pixel_size=0.002)
+    angles = np.array([0.0, np.pi / 2])
+    allowed = WallClearMask(heightmap, angles, WORKSPACE, opening=0.08)
+
+    def Allowed(x, rotation):
+        row, column = np.round(heightmap.WorldToPixels([[x, 0.0]])[0]).astype(int)
+        return bool(allowed[rotation, row, column])
+
+    assert Allowed(0.61, 0) and not Allowed(0.622, 0)
+    assert Allowed(0.6555, 1) and not Allowed(0.665, 1)
+    assert Allowed(0.45, 0) and Allowed(0.45, 1)
+    # The same near the -y wall, with the roles of the two directions swapped.
+    row = np.round(heightmap.WorldToPixels([[0.45, -0.205]])[0]).astype(int)
+    assert allowed[0, row[0], row[1]] and not allowed[1, row[0], row[1]]
+
+
+def test_exclusion_mask_covers_a_failed_grasp_and_its_neighbours_only():
+    heightmap = HeightmapFromObservation(_Observation([]), CLASSES, size=224, pixel_size=0.002)
+    angles = np.arange(16) * np.pi / 16
+    # Direction pi - 0.05 is 0.05 rad from direction 0 (the pads are interchangeable).
+    allowed = ExclusionMask(heightmap, angles, ((0.5, 0.05, np.pi - 0.05),), radius=0.01,
+                            angle=0.2)
+    row, column = np.round(heightmap.WorldToPixels([[0.5, 0.05]])[0]).astype(int)
+    assert not allowed[0, row, column] and not allowed[15, row, column]
+    assert allowed[1:15, row, column].all()  # Other directions at the same cell.
+    assert allowed[0, row, column + 6] and not allowed[0, row, column + 4]  # 12 and 8 mm away.
+    assert allowed.sum() == allowed.size - 2 * (~allowed[0]).sum()
+
+
+def test_alg2_avoids_the_walls_and_a_grasp_that_failed_on_this_scene():
+    observation = _Observation([CU_PIECE, CUAL_PIECE])
+    rng = np.random.default_rng(0)
+    cu, cual = _RectangleCenter(*CU_PIECE[:4]), _RectangleCenter(*CUAL_PIECE[:4])
+
+    class TwoPeaks(_StubNetwork):
+        """Best at the Cu piece (0.95), second at the CuAl piece (0.9)."""
+
+        def Predict(self, heightmap):
+            prediction = super().Predict(heightmap)
+            row, column = (int(v) for v in np.round(heightmap.WorldToPixels(cual)[0]))
+            prediction.scores[0, row, column] = 0.9
+            return prediction
+
+    policy = PushGraspPolicy(TwoPeaks(0.95, cu, theta=np.pi / 2), PushGraspConfig(),
+                             MotionConfig())
+    first = policy(observation, rng)
+    assert (first.x, first.y, first.target_bin) == (cu[0], cu[1], "Cu")
+    failed = dataclasses.replace(observation, last_grasp_failed=True,
+                                 failed_grasps_on_scene=((first.x, first.y, first.theta),))
+    second = policy(failed, rng)
+    assert isinstance(second, GraspAction) and second.target_bin == "CuAl"
+    assert np.hypot(second.x - cual[0], second.y - cual[1]) < TINY.pixel_size
+    assert second.theta == 0.0 and second.confidence == pytest.approx(0.9)
+    # Every grasp excluded: a push.
+    nothing = PushGraspConfig(failed_grasp_exclusion_radius=1.0,
+                              failed_grasp_exclusion_angle=np.pi)
+    assert isinstance(PushGraspPolicy(TwoPeaks(0.95, cu), nothing, MotionConfig())(
+        failed, rng), PushAction)
+    # A best grasp whose finger would land on the +x wall gives way to the next best.
+    near_wall = PushGraspPolicy(TwoPeaks(0.95, (0.66, 0.0), theta=0.0), PushGraspConfig(),
+                                MotionConfig())(observation, rng)
+    assert near_wall.target_bin == "CuAl"

@@ -37,6 +37,8 @@ class Observation:
         pushes_without_effect: How many of the latest actions in a row were pushes that moved
             no piece.
         rgb_image: The colour image (height x width x 3, uint8), if the policy is given one.
+        failed_grasps_on_scene: (x, y, theta) of the grasps that failed since an action last
+            moved a piece: on this unchanged scene they would fail again.
     """
 
     detections: list[Detection]
@@ -47,6 +49,7 @@ class Observation:
     last_grasp_failed: bool
     rgb_image: np.ndarray | None = None
     pushes_without_effect: int = 0
+    failed_grasps_on_scene: tuple[tuple[float, float, float], ...] = ()
 
 
 class Policy(Protocol):

@@ -24,6 +24,9 @@ from scrapsort.scenario import MotionConfig, OracleConfig
 # The 2F-85 pad footprint on the tray: 22 mm along the piece, 6 mm thick, m.
 PAD_HALF_LENGTH = 0.011
 PAD_THICKNESS = 0.006
+# How far a finger's outer face (its link, models/robotiq_2f85/robotiq_2f85.sdf) lies beyond
+# its pad's gripping face along the closing axis, m: the open fingers span opening + 2 x this.
+FINGER_OUTER_BEYOND_PAD = 0.018
 # The brush block's footprint: 30 mm along the sweep, 100 mm across, m.
 BRUSH_HALF_THICKNESS = 0.015
 BRUSH_HALF_WIDTH = 0.05

@@ -9,6 +9,10 @@
 3. Otherwise grasp at (x, y, theta) and carry the piece to the bin of the class of the mask
    under (x, y); where no mask is under the point (the network may aim between pieces), the
    class of the nearest heightmap cell that shows one.
+
+"Best" in step 1 is over the grasps the station can make (planning/gn/grasp_mask.py): the
+open fingers clear the tray walls, which the heightmap does not show, and a grasp that failed
+on the unchanged scene is not repeated. With none left, the policy pushes.
 """
 
 from typing import Protocol
@@ -17,8 +21,9 @@ import numpy as np
 
 from planning.actions import Action, GraspAction, PushAction
 from planning.gn.config import GraspNetworkConfig
+from planning.gn.grasp_mask import BestAllowedGrasp, ExclusionMask, WallClearMask
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
-from planning.gn.network import GraspPrediction
+from planning.gn.network import GraspPrediction, RotationAngles
 from planning.policies.base import Observation
 from planning.policies.piece_geometry import SeenPiece, SeePiecesInWorkspace
 from planning.policies.push_sampling import (
@@ -66,8 +71,9 @@ class PushGraspPolicy:
         heightmap = HeightmapFromObservation(
             observation, self._network.classes, network_config.heightmap_size,
             network_config.pixel_size)
-        prediction = self._network.Predict(heightmap)
-        if ChoosesPush(prediction.confidence, observation.last_grasp_failed, self._config):
+        prediction = self.BestGrasp(self._network.Predict(heightmap), heightmap, observation)
+        if prediction is None or ChoosesPush(prediction.confidence,
+                                             observation.last_grasp_failed, self._config):
             return self.SamplePush(pieces, observation, rng)
         point = np.array([prediction.x, prediction.y])
         target_bin = heightmap.ClassAt(point)
@@ -79,6 +85,17 @@ class PushGraspPolicy:
             target_bin = nearest.detection.piece_class
         return GraspAction(x=prediction.x, y=prediction.y, theta=prediction.theta,
                            target_bin=target_bin, confidence=prediction.confidence)
+
+    def BestGrasp(self, prediction: GraspPrediction, heightmap: Heightmap,
+                  observation: Observation) -> GraspPrediction | None:
+        """The network's best grasp that clears the walls and has not failed on this scene."""
+        angles = RotationAngles(self._network.config)
+        allowed = WallClearMask(heightmap, angles, observation.workspace,
+                                self._motion.pregrasp_opening)
+        allowed &= ExclusionMask(heightmap, angles, observation.failed_grasps_on_scene,
+                                 self._config.failed_grasp_exclusion_radius,
+                                 self._config.failed_grasp_exclusion_angle)
+        return BestAllowedGrasp(prediction, allowed, heightmap, angles)
 
     def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
                    rng: np.random.Generator) -> PushAction:

@@ -1,0 +1,79 @@
+"""Which of the Grasp Network's (rotation, cell) grasps the policy may take.
+
+The heightmap covers the tray's floor only, so the network cannot see the walls; and a grasp
+that failed without moving anything fails again on the unchanged scene (the simulation is
+deterministic, the network does not learn during an episode). Two masks, True where allowed:
+
+- WallClearMask: the open fingers' footprint (their outer faces along the closing axis, the
+  pads' length across) stays ``WALL_CLEARANCE`` inside the tray's inner walls. A finger that
+  lands on a wall top stops the descent and the closing: a collision.
+- ExclusionMask: cells within ``radius`` of a failed grasp at rotations within ``angle`` of
+  its direction (modulo pi: the pads are interchangeable).
+"""
+
+import numpy as np
+
+from planning.gn.heightmap import Heightmap
+from planning.gn.network import GraspPrediction
+from planning.policies.base import WorkspaceBounds
+from planning.policies.oracle import FINGER_OUTER_BEYOND_PAD, PAD_HALF_LENGTH
+
+# Gap kept between the open fingers' footprint and the tray's inner walls, m.
+WALL_CLEARANCE = 0.003
+
+
+def _CellCenters(heightmap: Heightmap) -> tuple[np.ndarray, np.ndarray]:
+    """World x (1 x S) of the columns and y (S x 1) of the rows."""
+    cells = np.arange(heightmap.size)
+    x = heightmap.PixelsToWorld(np.zeros_like(cells), cells)[:, 0]
+    y = heightmap.PixelsToWorld(cells, np.zeros_like(cells))[:, 1]
+    return x[None, :], y[:, None]
+
+
+def WallClearMask(heightmap: Heightmap, angles: np.ndarray, workspace: WorkspaceBounds,
+                  opening: float) -> np.ndarray:
+    """(R, S, S) bool: the fingers, open by ``opening`` across angles[k], clear the walls."""
+    x, y = _CellCenters(heightmap)
+    along = opening / 2 + FINGER_OUTER_BEYOND_PAD
+    limit = workspace.half_width - WALL_CLEARANCE
+    masks = []
+    for theta in angles:
+        cos, sin = abs(np.cos(theta)), abs(np.sin(theta))
+        reach_x = along * cos + PAD_HALF_LENGTH * sin
+        reach_y = along * sin + PAD_HALF_LENGTH * cos
+        masks.append((np.abs(x - workspace.center[0]) + reach_x <= limit)
+                     & (np.abs(y - workspace.center[1]) + reach_y <= limit))
+    return np.stack(masks)
+
+
+def ExclusionMask(heightmap: Heightmap, angles: np.ndarray,
+                  grasps: tuple[tuple[float, float, float], ...], radius: float,
+                  angle: float) -> np.ndarray:
+    """(R, S, S) bool: False near each of ``grasps`` ((x, y, theta) in the world)."""
+    allowed = np.ones((len(angles), heightmap.size, heightmap.size), bool)
+    x, y = _CellCenters(heightmap)
+    for grasp_x, grasp_y, grasp_theta in grasps:
+        near = (x - grasp_x) ** 2 + (y - grasp_y) ** 2 <= radius ** 2
+        difference = np.abs((np.asarray(angles) - grasp_theta + np.pi / 2) % np.pi - np.pi / 2)
+        for rotation in np.flatnonzero(difference <= angle):
+            allowed[rotation] &= ~near
+    return allowed
+
+
+def BestAllowedGrasp(prediction: GraspPrediction, allowed: np.ndarray,
+                     heightmap: Heightmap, angles: np.ndarray) -> GraspPrediction | None:
+    """The prediction's best grasp among the allowed ones (its scores kept whole), or None.
+
+    The prediction itself when its own (rotation, cell) is allowed.
+    """
+    if allowed[prediction.rotation_index, prediction.row, prediction.column]:
+        return prediction
+    if not allowed.any():
+        return None
+    masked = np.where(allowed, prediction.scores, -np.inf)
+    rotation, row, column = np.unravel_index(int(np.argmax(masked)), masked.shape)
+    x, y = heightmap.PixelsToWorld([row], [column])[0]
+    return GraspPrediction(x=float(x), y=float(y), theta=float(angles[rotation]),
+                           confidence=float(prediction.scores[rotation, row, column]),
+                           rotation_index=int(rotation), row=int(row), column=int(column),
+                           scores=prediction.scores)
