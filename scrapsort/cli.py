@@ -7,7 +7,7 @@
                      [--load-model FILE] [--out DIR]
   scrapsort train-maskrcnn --dataset DIR --config {default,paper,tiny} --out DIR [--epochs N]
   scrapsort train-gn --scenario NAME --config {default,tiny,paper} --out DIR --grasps N
-                     [--seed S] [--threads T] [--set YAML]
+                     [--seed S] [--threads T] [--set YAML] [--training YAML]
   scrapsort campaign --scenario NAME --episodes N --seeds A:B --policy P --workers K --out DIR
                      [--ray [ADDRESS]]
   scrapsort analyze DIR [--compare DIR2] [--out REPORT_DIR]
@@ -102,12 +102,13 @@ def _TrainMaskRcnnCommand(arguments: argparse.Namespace) -> int:
 
 
 def _TrainGnCommand(arguments: argparse.Namespace) -> int:
-    from planning.gn.train import TrainGraspNetwork
+    from planning.gn.train import TrainGraspNetwork, TrainingConfigFromYaml
 
     status = TrainGraspNetwork(scenario_name=arguments.scenario, config_name=arguments.config,
                                out=pathlib.Path(arguments.out), grasps=arguments.grasps,
                                seed=arguments.seed, threads=arguments.threads,
-                               overrides=arguments.set)
+                               overrides=arguments.set,
+                               training=TrainingConfigFromYaml(arguments.training))
     print(json.dumps(status, indent=2))
     return 0
 
@@ -259,6 +260,10 @@ def MakeParser() -> argparse.ArgumentParser:
                           help="seed of the weights, scenes and exploration (default: 0)")
     train_gn.add_argument("--threads", type=int, help="CPU threads of torch (default: all)")
     train_gn.add_argument("--set", help="extra YAML overrides of scenario fields")
+    train_gn.add_argument("--training",
+                          help="YAML overrides of the training schedule (GraspTrainingConfig "
+                               "in planning/gn/train.py), e.g. \"{trials: {pieces_per_scene: "
+                               "[4, 16], pile_probability: 0.9}}\"")
     train_gn.set_defaults(handler=_TrainGnCommand)
 
     campaign = commands.add_parser(

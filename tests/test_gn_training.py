@@ -12,7 +12,12 @@ from planning.gn.checkpoint import CheckpointError, LoadCheckpoint, ReadCheckpoi
 from planning.gn.config import CONFIGS
 from planning.gn.heightmap import HeightmapFromObservation
 from planning.gn.network import GraspNetwork
-from planning.gn.train import Epsilon, GraspTrainingConfig, TrainGraspNetwork
+from planning.gn.train import (
+    Epsilon,
+    GraspTrainingConfig,
+    TrainGraspNetwork,
+    TrainingConfigFromYaml,
+)
 from planning.judge import HeldPieces
 from scrapsort.cli import main
 from scrapsort.errors import UserInputError
@@ -167,6 +172,29 @@ def test_a_folder_of_other_arguments_or_a_corrupt_checkpoint_is_refused(trained_
     (corrupt / "last.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="corrupt"):
         _Train(corrupt, cache)
+
+
+def test_training_overrides_set_nested_fields_and_refuse_bad_ones(tmp_path, capsys):
+    config = TrainingConfigFromYaml("{epsilon_end: 0.1, trials: {pieces_per_scene: [4, 16], "
+                                    "pile_probability: 0.9}}")
+    assert config.epsilon_end == 0.1 and config.trials.pieces_per_scene == (4, 16)
+    assert config.trials.pile_probability == 0.9
+    assert config.epsilon_start == GraspTrainingConfig().epsilon_start
+    assert TrainingConfigFromYaml(None) == GraspTrainingConfig()
+    for bad, message in [("{bogus: 1}", "unknown field 'bogus'"),
+                         ("{trials: {pieces_per_scene: [4]}}", "list of 2 values"),
+                         ("{epsilon_end: high}", "must be a number"),
+                         ("{trials: {pieces_per_scene: [5, 2]}}", "low <= high"),
+                         ("{epsilon_end: [", "malformed YAML")]:
+        with pytest.raises(UserInputError, match=message):
+            TrainingConfigFromYaml(bad)
+    # On the command line: one line, exit code 2, no folder made.
+    out = tmp_path / "run"
+    code = main(["train-gn", "--scenario", "small", "--config", "tiny", "--out", str(out),
+                 "--grasps", "1", "--training", "{trials: {pile_probability: 2}}"])
+    error = capsys.readouterr().err.strip()
+    assert code == 2 and "pile_probability" in error and len(error.splitlines()) == 1
+    assert not out.exists()
 
 
 def test_exploration_decays_from_start_to_end():

@@ -8,7 +8,8 @@ the floating-gripper station (diagrams/grasp_trials.py) and is judged from the p
 - Action: with probability epsilon, exploration: a random rotation and a random heightmap cell
   showing a piece (ground-truth masks, so that exploring grasps touch something); otherwise
   the greedy grasp, the network's best cell and rotation over the whole heightmap, the grasp
-  Alg. 2 would make. epsilon(t) = end + (start - end) exp(-t / decay) after t grasps
+  Alg. 2 would make. Both keep to the grasps whose open fingers clear the tray walls
+  (grasp_mask.WallClearMask), as the policy does. epsilon(t) = end + (start - end) exp(-t / decay) after t grasps
   (GraspTrainingConfig: 0.5 down to 0.05, decay 100 grasps).
 - Loss: binary cross-entropy between the logit of the executed (rotation, cell) and the
   target 1 for reward +1, 0 otherwise. A mixed multi-pick (-1) maps to 0 like a miss: the
@@ -43,6 +44,7 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
+import yaml
 from pydrake.common.yaml import yaml_dump_typed
 from torch.nn import functional
 
@@ -55,6 +57,7 @@ from diagrams.grasp_trials import (
 from perception.datasets.coco import WriteJsonAtomically
 from planning.gn.checkpoint import LoadCheckpoint, ReadCheckpoint, SaveCheckpoint
 from planning.gn.config import CONFIGS
+from planning.gn.grasp_mask import WallClearMask
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import GraspNetwork, HeightmapToInput, RotationAngles
 from planning.gn.replay import ReplayBuffer
@@ -113,6 +116,51 @@ def ValidateGraspTrainingConfig(config: GraspTrainingConfig) -> None:
     ValidateGraspTrialConfig(config.trials)
 
 
+def _Overridden(config, changes: dict, where: str):
+    """A copy of the (frozen, nested) dataclass ``config`` with ``changes`` applied."""
+    fields = {field.name: field for field in dataclasses.fields(config)}
+    updates = {}
+    for name, value in changes.items():
+        if name not in fields:
+            raise UserInputError(f"{where}: unknown field '{name}' (known: "
+                                 f"{', '.join(fields)})")
+        current = getattr(config, name)
+        if dataclasses.is_dataclass(current):
+            if not isinstance(value, dict):
+                raise UserInputError(f"{where}.{name} must be a mapping of fields")
+            updates[name] = _Overridden(current, value, f"{where}.{name}")
+        elif isinstance(current, tuple):
+            if not isinstance(value, list) or len(value) != len(current):
+                raise UserInputError(f"{where}.{name} must be a list of {len(current)} values")
+            updates[name] = tuple(type(old)(new) for old, new in zip(current, value,
+                                                                     strict=True))
+        elif isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise UserInputError(f"{where}.{name} must be a number, got {value!r}")
+        else:
+            updates[name] = type(current)(value)
+    return dataclasses.replace(config, **updates)
+
+
+def TrainingConfigFromYaml(text: str | None) -> GraspTrainingConfig:
+    """GraspTrainingConfig() with the fields of a YAML mapping (``trials`` nested) applied.
+
+    Raises:
+        UserInputError: malformed YAML, an unknown field, a wrong type or an impossible value.
+    """
+    try:
+        changes = yaml.safe_load(text or "{}") or {}
+    except yaml.YAMLError:
+        raise UserInputError(f"malformed YAML in the training overrides: {text!r}") from None
+    if not isinstance(changes, dict):
+        raise UserInputError(f"the training overrides must be a YAML mapping: {text!r}")
+    try:
+        config = _Overridden(GraspTrainingConfig(), changes, "training")
+    except (TypeError, ValueError) as error:
+        raise UserInputError(f"training overrides: {error}") from None
+    ValidateGraspTrainingConfig(config)
+    return config
+
+
 def Epsilon(config: GraspTrainingConfig, grasp: int) -> float:
     """The exploration probability of grasp ``grasp`` (0-based)."""
     return config.epsilon_end + (config.epsilon_start - config.epsilon_end) * math.exp(
@@ -142,20 +190,31 @@ class ChosenGrasp:
 
 
 def ChooseGrasp(network: GraspNetwork, heightmap: Heightmap, epsilon: float,
-                rng: np.random.Generator) -> ChosenGrasp:
-    """Epsilon-greedy: the network's best grasp, or a random rotation on a piece's cell."""
+                rng: np.random.Generator, allowed: np.ndarray | None = None) -> ChosenGrasp:
+    """Epsilon-greedy: the network's best grasp, or a random rotation on a piece's cell.
+
+    ``allowed`` ((R, S, S) bool, e.g. grasp_mask.WallClearMask) limits both to the grasps the
+    station can make, as the policy does; an exploring grasp falls back to any of the pieces'
+    cells when none of them is allowed at its rotation.
+    """
     config = network.config
     inputs = HeightmapToInput(heightmap, config, network.classes)[None]
     network.eval()
     with torch.no_grad():
         scores = torch.sigmoid(network(inputs))[0].numpy()
-    on_pieces = np.argwhere(heightmap.class_masks.any(axis=0))
-    explored = bool(rng.random() < epsilon) and len(on_pieces) > 0
+    if allowed is None:
+        allowed = np.ones(scores.shape, bool)
+    on_pieces = heightmap.class_masks.any(axis=0)
+    explored = bool(rng.random() < epsilon) and bool(on_pieces.any())
     if explored:
         rotation = int(rng.integers(config.num_rotations))
-        row, column = (int(v) for v in on_pieces[int(rng.integers(len(on_pieces)))])
+        cells = np.argwhere(on_pieces & allowed[rotation])
+        if len(cells) == 0:
+            cells = np.argwhere(on_pieces)
+        row, column = (int(v) for v in cells[int(rng.integers(len(cells)))])
     else:
-        rotation, row, column = (int(v) for v in np.unravel_index(int(np.argmax(scores)),
+        masked = np.where(allowed, scores, -np.inf) if allowed.any() else scores
+        rotation, row, column = (int(v) for v in np.unravel_index(int(np.argmax(masked)),
                                                                   scores.shape))
     x, y = heightmap.PixelsToWorld([row], [column])[0]
     return ChosenGrasp(rotation_index=rotation, row=row, column=column, x=float(x),
@@ -322,8 +381,10 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
         heightmap = HeightmapFromObservation(observation, classes, config.heightmap_size,
                                              config.pixel_size)
         epsilon = Epsilon(training, grasp)
+        allowed = WallClearMask(heightmap, RotationAngles(config), observation.workspace,
+                                scenario.motion.pregrasp_opening)
         chosen = ChooseGrasp(network, heightmap, epsilon,
-                             np.random.default_rng([seed, 4, grasp]))
+                             np.random.default_rng([seed, 4, grasp]), allowed)
         result = runner.Grasp(chosen.x, chosen.y, chosen.theta)
         if not result.simulation_failed:  # A blown-up simulation teaches nothing.
             buffer.Add(heightmap, chosen.rotation_index, chosen.row, chosen.column,
