@@ -9,8 +9,8 @@ the floating-gripper station (diagrams/grasp_trials.py) and is judged from the p
   showing a piece (ground-truth masks, so that exploring grasps touch something); otherwise
   the greedy grasp, the network's best cell and rotation over the whole heightmap, the grasp
   Alg. 2 would make. Both keep to the grasps whose open fingers clear the tray walls
-  (grasp_mask.WallClearMask), as the policy does. epsilon(t) = end + (start - end) exp(-t / decay) after t grasps
-  (GraspTrainingConfig: 0.5 down to 0.05, decay 100 grasps).
+  (grasp_mask.WallClearMask), as the policy does. epsilon(t) = end + (start - end)
+  exp(-t / decay) after t grasps (GraspTrainingConfig: 0.5 down to 0.05, decay 100 grasps).
 - Loss: binary cross-entropy between the logit of the executed (rotation, cell) and the
   target 1 for reward +1, 0 otherwise. A mixed multi-pick (-1) maps to 0 like a miss: the
   sigmoid score is the Alg. 2 confidence r_hat, the probability that the grasp earns +1, and
