@@ -179,6 +179,9 @@ class PushGraspConfig:
     # not taken until an action moves a piece.
     failed_grasp_exclusion_radius: float = 0.01
     failed_grasp_exclusion_angle: float = 0.2
+    # Take only grasps whose pads close over one detected piece (grasp_mask.SinglePieceMask):
+    # a multi-pick of mixed classes sorts one of them wrongly. With none left, push.
+    single_piece_grasps: bool = True
 
 
 @dataclasses.dataclass

@@ -16,7 +16,7 @@ from perception.detections import BoundingBox, Detection
 from planning.actions import ActionRecord, GraspAction, Outcome, PushAction
 from planning.gn.checkpoint import CheckpointError, LoadCheckpoint, SaveCheckpoint
 from planning.gn.config import CONFIGS
-from planning.gn.grasp_mask import ExclusionMask, WallClearMask
+from planning.gn.grasp_mask import ExclusionMask, SinglePieceMask, WallClearMask
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import (
     FootprintKernelShape,
@@ -578,3 +578,30 @@ def test_alg2_avoids_the_walls_and_a_grasp_that_failed_on_this_scene():
     near_wall = PushGraspPolicy(TwoPeaks(0.95, (0.66, 0.0), theta=0.0), PushGraspConfig(),
                                 MotionConfig())(observation, rng)
     assert near_wall.target_bin == "CuAl"
+
+
+def test_single_piece_mask_refuses_closing_over_two_pieces():
+    # Two 40 x 9 mm pieces side by side, 4 mm apart, and the CuAl piece well away.
+    pair = [CU_PIECE, (300, 246, 333, 253, "Cu")]
+    observation = _Observation(pair + [CUAL_PIECE])
+    heightmap = HeightmapFromObservation(observation, CLASSES, size=224, pixel_size=0.002)
+    angles = np.arange(16) * np.pi / 16
+    allowed = SinglePieceMask(heightmap, angles, opening=0.08)
+
+    def Cell(xy):
+        return tuple(np.round(heightmap.WorldToPixels([xy])[0]).astype(int))
+
+    between = (_RectangleCenter(*pair[0][:4]) + _RectangleCenter(*pair[1][:4])) / 2
+    assert not allowed[:, Cell(between)[0], Cell(between)[1]].any()
+    on_first = Cell(_RectangleCenter(*pair[0][:4]))
+    assert not allowed[:, on_first[0], on_first[1]].any()  # The pads reach the other one.
+    alone = Cell(_RectangleCenter(*CUAL_PIECE[:4]))
+    assert allowed[:, alone[0], alone[1]].all()
+    # The policy then pushes rather than grasp the pair, and grasps the lone piece.
+    policy = PushGraspPolicy(_StubNetwork(0.95, between, theta=np.pi / 2), PushGraspConfig(),
+                             MotionConfig())
+    assert isinstance(policy(_Observation(pair), np.random.default_rng(0)), PushAction)
+    free = PushGraspConfig(single_piece_grasps=False)
+    assert isinstance(PushGraspPolicy(_StubNetwork(0.95, between, theta=np.pi / 2), free,
+                                      MotionConfig())(_Observation(pair),
+                                                      np.random.default_rng(0)), GraspAction)

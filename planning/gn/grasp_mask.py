@@ -9,8 +9,12 @@ deterministic, the network does not learn during an episode). Two masks, True wh
   lands on a wall top stops the descent and the closing: a collision.
 - ExclusionMask: cells within ``radius`` of a failed grasp at rotations within ``angle`` of
   its direction (modulo pi: the pads are interchangeable).
+- SinglePieceMask: the region the pads close over (the opening between them, a pad's length
+  across) overlaps at most one detected piece. Closing on two pieces lifts both, and a
+  multi-pick of mixed classes puts one of them into the wrong bin.
 """
 
+import cv2
 import numpy as np
 
 from planning.gn.heightmap import Heightmap
@@ -20,6 +24,9 @@ from planning.policies.oracle import FINGER_OUTER_BEYOND_PAD, PAD_HALF_LENGTH
 
 # Gap kept between the open fingers' footprint and the tray's inner walls, m.
 WALL_CLEARANCE = 0.003
+# A detection overlaps the pads' closing region when at least this many of its heightmap cells
+# lie in it (a neighbour's edge grazing the region is not counted).
+OVERLAP_CELLS = 3
 
 
 def _CellCenters(heightmap: Heightmap) -> tuple[np.ndarray, np.ndarray]:
@@ -58,6 +65,33 @@ def ExclusionMask(heightmap: Heightmap, angles: np.ndarray,
         for rotation in np.flatnonzero(difference <= angle):
             allowed[rotation] &= ~near
     return allowed
+
+
+def ClosingRegionKernel(theta: float, opening: float, pixel_size: float) -> np.ndarray:
+    """(K, K) float32, 1 on the cells between pads open by ``opening`` across ``theta``."""
+    half = int(np.ceil(np.hypot(opening / 2, PAD_HALF_LENGTH) / pixel_size))
+    offsets = np.arange(-half, half + 1) * pixel_size
+    dx, dy = offsets[None, :], offsets[:, None]  # Columns along x, rows along y.
+    along = np.abs(dx * np.cos(theta) + dy * np.sin(theta))
+    across = np.abs(-dx * np.sin(theta) + dy * np.cos(theta))
+    return ((along <= opening / 2) & (across <= PAD_HALF_LENGTH)).astype(np.float32)
+
+
+def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
+    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over at most one
+    detection (counting those with at least OVERLAP_CELLS cells in the region)."""
+    pieces = [heightmap.instances == index for index in np.unique(heightmap.instances)
+              if index >= 0]
+    masks = []
+    for theta in angles:
+        kernel = ClosingRegionKernel(float(theta), opening, heightmap.pixel_size)
+        count = np.zeros((heightmap.size, heightmap.size), np.int32)
+        for piece in pieces:
+            cells = cv2.filter2D(piece.astype(np.float32), -1, kernel,
+                                 borderType=cv2.BORDER_CONSTANT)
+            count += cells >= OVERLAP_CELLS - 0.5
+        masks.append(count <= 1)
+    return np.stack(masks)
 
 
 def BestAllowedGrasp(prediction: GraspPrediction, allowed: np.ndarray,

@@ -11,8 +11,9 @@
    class of the nearest heightmap cell that shows one.
 
 "Best" in step 1 is over the grasps the station can make (planning/gn/grasp_mask.py): the
-open fingers clear the tray walls, which the heightmap does not show, and a grasp that failed
-on the unchanged scene is not repeated. With none left, the policy pushes.
+open fingers clear the tray walls, which the heightmap does not show; a grasp that failed
+on the unchanged scene is not repeated; and (``single_piece_grasps``) the pads close over one
+detected piece only. With none left, the policy pushes.
 """
 
 from typing import Protocol
@@ -21,7 +22,12 @@ import numpy as np
 
 from planning.actions import Action, GraspAction, PushAction
 from planning.gn.config import GraspNetworkConfig
-from planning.gn.grasp_mask import BestAllowedGrasp, ExclusionMask, WallClearMask
+from planning.gn.grasp_mask import (
+    BestAllowedGrasp,
+    ExclusionMask,
+    SinglePieceMask,
+    WallClearMask,
+)
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import GraspPrediction, RotationAngles
 from planning.policies.base import Observation
@@ -88,13 +94,16 @@ class PushGraspPolicy:
 
     def BestGrasp(self, prediction: GraspPrediction, heightmap: Heightmap,
                   observation: Observation) -> GraspPrediction | None:
-        """The network's best grasp that clears the walls and has not failed on this scene."""
+        """The network's best grasp that clears the walls, has not failed on this scene and
+        (with ``single_piece_grasps``) closes over one piece."""
         angles = RotationAngles(self._network.config)
         allowed = WallClearMask(heightmap, angles, observation.workspace,
                                 self._motion.pregrasp_opening)
         allowed &= ExclusionMask(heightmap, angles, observation.failed_grasps_on_scene,
                                  self._config.failed_grasp_exclusion_radius,
                                  self._config.failed_grasp_exclusion_angle)
+        if self._config.single_piece_grasps:
+            allowed &= SinglePieceMask(heightmap, angles, self._motion.pregrasp_opening)
         return BestAllowedGrasp(prediction, allowed, heightmap, angles)
 
     def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
