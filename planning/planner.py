@@ -40,9 +40,9 @@ MINIMUM_SETTLE_WAIT = 0.2
 # contact, during an action that achieved nothing means differential IK could not follow the
 # motion (out of reach, joint limits), m.
 UNREACHABLE_TRACKING_ERROR = 0.03
-# The phase whose end closes an action's reach: the tcp's tracking error counts until then
-# (later, on the fast moves to a bin and home, the arm lags at its joint speed limit without
-# that saying anything about the action), and so does its finger contact with the tray.
+# The phase whose end closes an action's reach: the tcp's tracking error counts until then.
+# Later, on the fast moves to a bin and home, the arm lags at its joint speed limit without
+# that saying anything about the action.
 REACH_PHASE = {"grasp": "close", "push": "sweep"}
 
 
