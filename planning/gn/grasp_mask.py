@@ -80,18 +80,23 @@ def ClosingRegionKernel(theta: float, opening: float, pixel_size: float) -> np.n
 def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
     """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over at most one
     detection (counting those with at least OVERLAP_CELLS cells in the region)."""
-    pieces = [heightmap.instances == index for index in np.unique(heightmap.instances)
-              if index >= 0]
-    masks = []
-    for theta in angles:
-        kernel = ClosingRegionKernel(float(theta), opening, heightmap.pixel_size)
-        count = np.zeros((heightmap.size, heightmap.size), np.int32)
-        for piece in pieces:
-            cells = cv2.filter2D(piece.astype(np.float32), -1, kernel,
-                                 borderType=cv2.BORDER_CONSTANT)
-            count += cells >= OVERLAP_CELLS - 0.5
-        masks.append(count <= 1)
-    return np.stack(masks)
+    size = heightmap.size
+    kernels = [ClosingRegionKernel(float(theta), opening, heightmap.pixel_size)
+               for theta in angles]
+    half = kernels[0].shape[0] // 2
+    counts = np.zeros((len(angles), size, size), np.int32)
+    for index in np.unique(heightmap.instances):
+        if index < 0:
+            continue
+        rows, columns = np.nonzero(heightmap.instances == index)
+        # Only cells within a kernel's reach of the piece can see it.
+        r0, r1 = max(rows.min() - half, 0), min(rows.max() + half + 1, size)
+        c0, c1 = max(columns.min() - half, 0), min(columns.max() + half + 1, size)
+        piece = (heightmap.instances[r0:r1, c0:c1] == index).astype(np.float32)
+        for rotation, kernel in enumerate(kernels):
+            cells = cv2.filter2D(piece, -1, kernel, borderType=cv2.BORDER_CONSTANT)
+            counts[rotation, r0:r1, c0:c1] += cells >= OVERLAP_CELLS - 0.5
+    return counts <= 1
 
 
 def BestAllowedGrasp(prediction: GraspPrediction, allowed: np.ndarray,
