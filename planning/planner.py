@@ -116,9 +116,10 @@ class Planner(LeafSystem):
         super().__init__()
         self._pieces = list(pieces)
         self._finger_geometries = set(finger_geometries)
-        self._piece_geometry_bodies = dict(piece_geometry_bodies)
-        # The tray walls' collision geometries (by body): fingers landing on a wall collide.
-        self._wall_geometry_bodies = dict(wall_geometry_bodies)
+        # What the fingers' contacts are read against, by geometry: the pieces, and the tray
+        # walls (fingers landing on a wall collide). One pass over the contacts serves both.
+        self._touched_geometry_bodies = {**piece_geometry_bodies, **wall_geometry_bodies}
+        self._wall_bodies = set(wall_geometry_bodies.values())
         self._tcp_body_index = tcp_body_index
         self._X_BT = X_BT
         self._left_finger_index = min(finger_bodies)
@@ -202,7 +203,8 @@ class Planner(LeafSystem):
         plan = state.plan
         contacts = self._contact_results.Eval(context)
         forces = FingerContactForces(contacts, self._finger_geometries,
-                                     self._piece_geometry_bodies)
+                                     self._touched_geometry_bodies)
+        wall_force = max((forces.pop(body, 0.0) for body in self._wall_bodies), default=0.0)
         force = max(forces.values(), default=0.0)
         by_body = dict(state.forces_by_body)
         for body, value in forces.items():
@@ -217,9 +219,6 @@ class Planner(LeafSystem):
             updates["tracking_error"] = max(state.tracking_error, error)
         close = plan.phases.get("close")
         if close is not None and time < close[0]:
-            wall_force = max(FingerContactForces(
-                contacts, self._finger_geometries, self._wall_geometry_bodies).values(),
-                default=0.0)
             updates["approach_force"] = max(state.approach_force, force, wall_force)
         width = float(self._gripper_width.Eval(context)[0])
         if close is not None and time >= close[1] and state.width_at_close is None:

@@ -5,27 +5,34 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageRgba8U
+from gn_scenes import (
+    CAMERA,
+    CLASSES,
+    CU_PIECE,
+    CUAL_PIECE,
+    FLOOR_DEPTH,
+    TINY,
+    WORKSPACE,
+    RectangleCenter,
+    SceneObservation,
+    StubNetwork,
+)
+from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 from torch import nn
 
 from diagrams.gripper import MAXIMUM_OPENING
 from diagrams.sorting import MakePolicy
-from perception.camera_geometry import CameraModel
 from perception.detections import BoundingBox, Detection
 from planning.actions import ActionRecord, GraspAction, Outcome, PushAction
 from planning.gn.checkpoint import CheckpointError, LoadCheckpoint, SaveCheckpoint
 from planning.gn.config import CONFIGS
-from planning.gn.grasp_mask import ExclusionMask, SinglePieceMask, WallClearMask
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import (
     FootprintKernelShape,
     GraspNetwork,
-    GraspPrediction,
     HeightmapToInput,
 )
 from planning.gn.rewards import GraspReward, RecordReward
-from planning.policies.base import Observation, WorkspaceBounds
 from planning.policies.heuristic import HeuristicPolicy
 from planning.policies.oracle import BRUSH_HALF_THICKNESS
 from planning.policies.push_grasp import ChoosesPush, PushGraspPolicy
@@ -33,38 +40,6 @@ from planning.policies.push_sampling import CONTACT_GAP
 from planning.policy_system import PolicyRequest, PolicySystem
 from scrapsort.errors import UserInputError
 from scrapsort.scenario import MotionConfig, OracleConfig, PushGraspConfig, Scenario
-
-CLASSES = ("Cu", "CuAl")
-TINY = CONFIGS["tiny"]
-
-# A synthetic overhead view, as in test_judge_and_oracle.py: a camera 0.77 m above a flat floor
-# at z = 0.01 (camera x along world x, camera y along world -y).
-CAMERA = CameraModel(intrinsics=CameraInfo(width=640, height=480, fov_y=np.deg2rad(42.0)),
-                     X_WC=RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0, 0.78]))
-WORKSPACE = WorkspaceBounds(center=(0.45, 0.0), half_width=0.225, floor_height=0.01)
-FLOOR_DEPTH, PIECE_DEPTH = 0.77, 0.765
-
-
-def _Observation(rectangles: list[tuple[int, int, int, int, str]], last_grasp_failed=False,
-                 rgb_image=None) -> Observation:
-    """Pieces 5 mm tall on the floor, one (u0, v0, u1, v1, class) pixel rectangle each."""
-    depth = np.full((480, 640), FLOOR_DEPTH, dtype=np.float32)
-    detections = []
-    for u0, v0, u1, v1, piece_class in rectangles:
-        mask = np.zeros((480, 640), bool)
-        mask[v0:v1, u0:u1] = True
-        depth[mask] = PIECE_DEPTH
-        detections.append(Detection(mask=mask, piece_class=piece_class, score=1.0,
-                                    box=BoundingBox(mask)))
-    return Observation(detections=detections, depth_image=depth, camera=CAMERA,
-                       workspace=WORKSPACE, action_index=0,
-                       last_grasp_failed=last_grasp_failed, rgb_image=rgb_image)
-
-
-def _RectangleCenter(u0, v0, u1, v1) -> np.ndarray:
-    return CAMERA.PixelsToWorld([(u0 + u1 - 1) / 2], [(v0 + v1 - 1) / 2],
-                                np.array([PIECE_DEPTH]))[0, :2]
-
 
 # Heightmap ------------------------------------------------------------------------------------
 
@@ -82,7 +57,7 @@ def test_heightmap_shows_a_box_at_its_place_with_its_height_class_and_colour():
     rgb = np.zeros((480, 640, 3), np.uint8)
     rgb[hit] = (200, 100, 50)
     box = Detection(mask=hit, piece_class="CuAl", score=1.0, box=BoundingBox(hit))
-    observation = dataclasses.replace(_Observation([]), detections=[box], depth_image=depth,
+    observation = dataclasses.replace(SceneObservation([]), detections=[box], depth_image=depth,
                                       rgb_image=rgb)
     heightmap = HeightmapFromObservation(observation, CLASSES, size=224, pixel_size=0.002)
 
@@ -110,7 +85,7 @@ def test_heightmap_shows_a_box_at_its_place_with_its_height_class_and_colour():
 
 
 def test_heightmap_pixel_world_mapping_round_trips():
-    heightmap = HeightmapFromObservation(_Observation([]), CLASSES, size=224, pixel_size=0.002)
+    heightmap = HeightmapFromObservation(SceneObservation([]), CLASSES, size=224, pixel_size=0.002)
     np.testing.assert_allclose(heightmap.PixelsToWorld([111.5], [111.5]), [[0.45, 0.0]])
     np.testing.assert_allclose(heightmap.PixelsToWorld([0], [0]), [[0.451 - 0.224, -0.223]])
     xy = np.array([[0.3, -0.1], [0.61, 0.2]])
@@ -355,33 +330,6 @@ def test_multi_pick_rewards_and_push_outcomes():
 
 # Alg. 2 ---------------------------------------------------------------------------------------
 
-class _StubNetwork:
-    """A Grasp Network stand-in that always proposes one grasp with a chosen confidence.
-
-    Its score map holds that confidence at the grasp's cell and rotation, 0 elsewhere.
-    """
-
-    config = TINY
-    classes = CLASSES
-
-    def __init__(self, confidence: float, xy=(0.45, 0.0), theta=0.3):
-        self._confidence, self._xy, self._theta = confidence, xy, theta
-        self.heightmaps: list[Heightmap] = []
-
-    def Predict(self, heightmap: Heightmap) -> GraspPrediction:
-        self.heightmaps.append(heightmap)
-        row, column = (int(v) for v in np.round(heightmap.WorldToPixels(self._xy)[0]))
-        rotation = int(round(self._theta / (np.pi / TINY.num_rotations))) % TINY.num_rotations
-        scores = np.zeros((TINY.num_rotations, heightmap.size, heightmap.size))
-        scores[rotation, row, column] = self._confidence
-        return GraspPrediction(x=float(self._xy[0]), y=float(self._xy[1]), theta=self._theta,
-                               confidence=self._confidence, rotation_index=rotation, row=row,
-                               column=column, scores=scores)
-
-
-# A 40 x 8 mm Cu piece at the image centre, a CuAl one beside it (well apart).
-CU_PIECE = (300, 236, 333, 243, "Cu")
-CUAL_PIECE = (380, 200, 413, 207, "CuAl")
 
 
 @pytest.mark.parametrize("confidence, last_grasp_failed, pushes", [
@@ -392,9 +340,9 @@ CUAL_PIECE = (380, 200, 413, 207, "CuAl")
 def test_alg2_thresholds_choose_push_or_grasp(confidence, last_grasp_failed, pushes):
     config = PushGraspConfig()
     assert ChoosesPush(confidence, last_grasp_failed, config) == pushes
-    xy = _RectangleCenter(*CU_PIECE[:4])
-    policy = PushGraspPolicy(_StubNetwork(confidence, xy), config, MotionConfig())
-    action = policy(_Observation([CU_PIECE, CUAL_PIECE], last_grasp_failed),
+    xy = RectangleCenter(*CU_PIECE[:4])
+    policy = PushGraspPolicy(StubNetwork(confidence, xy), config, MotionConfig())
+    action = policy(SceneObservation([CU_PIECE, CUAL_PIECE], last_grasp_failed),
                     np.random.default_rng(0))
     if pushes:
         assert isinstance(action, PushAction)
@@ -408,28 +356,28 @@ def test_alg2_thresholds_choose_push_or_grasp(confidence, last_grasp_failed, pus
 
 
 def test_alg2_target_bin_is_the_class_under_the_grasp_or_the_nearest():
-    observation = _Observation([CU_PIECE, CUAL_PIECE])
+    observation = SceneObservation([CU_PIECE, CUAL_PIECE])
     rng = np.random.default_rng(0)
-    network = _StubNetwork(0.9, _RectangleCenter(*CUAL_PIECE[:4]))
+    network = StubNetwork(0.9, RectangleCenter(*CUAL_PIECE[:4]))
     action = PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(observation, rng)
     assert action.target_bin == "CuAl"
     heightmap = network.heightmaps[0]
     assert heightmap.size == TINY.heightmap_size and heightmap.classes == CLASSES
     # Floor just beside the CuAl piece (farther from the Cu one).
-    beside = _RectangleCenter(*CUAL_PIECE[:4]) + np.array([0.0, 0.02])
-    action = PushGraspPolicy(_StubNetwork(0.9, beside), PushGraspConfig(),
+    beside = RectangleCenter(*CUAL_PIECE[:4]) + np.array([0.0, 0.02])
+    action = PushGraspPolicy(StubNetwork(0.9, beside), PushGraspConfig(),
                              MotionConfig())(observation, rng)
     assert action.target_bin == "CuAl"
-    beside = _RectangleCenter(*CU_PIECE[:4]) + np.array([-0.03, -0.01])
-    action = PushGraspPolicy(_StubNetwork(0.9, beside), PushGraspConfig(),
+    beside = RectangleCenter(*CU_PIECE[:4]) + np.array([-0.03, -0.01])
+    action = PushGraspPolicy(StubNetwork(0.9, beside), PushGraspConfig(),
                              MotionConfig())(observation, rng)
     assert action.target_bin == "Cu"
 
 
 def test_alg2_pushes_from_a_boundary_towards_the_piece_centre():
-    observation = _Observation([CU_PIECE, CUAL_PIECE])
-    policy = PushGraspPolicy(_StubNetwork(0.1), PushGraspConfig(), MotionConfig())
-    centers = [_RectangleCenter(*CU_PIECE[:4]), _RectangleCenter(*CUAL_PIECE[:4])]
+    observation = SceneObservation([CU_PIECE, CUAL_PIECE])
+    policy = PushGraspPolicy(StubNetwork(0.1), PushGraspConfig(), MotionConfig())
+    centers = [RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])]
     starts = set()
     for seed in range(6):
         push = policy(observation, np.random.default_rng(seed))
@@ -446,7 +394,7 @@ def test_alg2_pushes_from_a_boundary_towards_the_piece_centre():
         assert WORKSPACE.Contains(np.array([push.x, push.y]))[0]
         starts.add((round(push.x, 4), round(push.y, 4)))
     assert len(starts) > 1  # A random choice.
-    assert policy(_Observation([]), np.random.default_rng(0)) is None
+    assert policy(SceneObservation([]), np.random.default_rng(0)) is None
 
 
 # Engineered baseline --------------------------------------------------------------------------
@@ -457,14 +405,14 @@ def test_baseline_grasps_only_the_isolated_piece():
     touching = [(420, 300, 453, 307, "Cu"), (420, 307, 453, 314, "CuAl")]
     isolated = (300, 236, 333, 243, "CuAl")
     for seed in range(3):
-        action = policy(_Observation(touching + [isolated]), np.random.default_rng(seed))
+        action = policy(SceneObservation(touching + [isolated]), np.random.default_rng(seed))
         assert isinstance(action, GraspAction)
         assert action.target_bin == "CuAl"
-        np.testing.assert_allclose([action.x, action.y], _RectangleCenter(*isolated[:4]),
+        np.testing.assert_allclose([action.x, action.y], RectangleCenter(*isolated[:4]),
                                    atol=0.001)
         assert abs(np.sin(action.theta)) == pytest.approx(1.0, abs=0.01)  # Across its length.
     # Without the isolated piece, only pushes, from random points in random directions.
-    pushes = [policy(_Observation(touching), np.random.default_rng(seed)) for seed in range(4)]
+    pushes = [policy(SceneObservation(touching), np.random.default_rng(seed)) for seed in range(4)]
     assert all(isinstance(push, PushAction) for push in pushes)
     assert len({round(push.theta, 3) for push in pushes}) == 4
     for push in pushes:
@@ -475,14 +423,14 @@ def test_baseline_needs_room_for_the_pads():
     policy = HeuristicPolicy(OracleConfig(), MotionConfig())
     # Two parallel pieces 25 mm apart: isolated, but a pad would land on the other piece.
     pair = [(300, 236, 333, 243, "Cu"), (300, 263, 333, 270, "Cu")]
-    assert isinstance(policy(_Observation(pair), np.random.default_rng(0)), PushAction)
+    assert isinstance(policy(SceneObservation(pair), np.random.default_rng(0)), PushAction)
     # The same pieces end to end, 25 mm apart: the pads close beside them, on free floor.
     in_line = [(300, 236, 333, 243, "Cu"), (354, 236, 387, 243, "Cu")]
-    assert isinstance(policy(_Observation(in_line), np.random.default_rng(0)), GraspAction)
+    assert isinstance(policy(SceneObservation(in_line), np.random.default_rng(0)), GraspAction)
     # A piece wider than the open pads (90 mm square) is never grasped.
     wide = [(283, 203, 356, 276, "Cu")]
-    assert isinstance(policy(_Observation(wide), np.random.default_rng(0)), PushAction)
-    assert policy(_Observation([]), np.random.default_rng(0)) is None
+    assert isinstance(policy(SceneObservation(wide), np.random.default_rng(0)), PushAction)
+    assert policy(SceneObservation([]), np.random.default_rng(0)) is None
 
 
 # The policy system's optional colour image ----------------------------------------------------
@@ -508,100 +456,3 @@ def test_policy_system_passes_the_rgb_image_only_when_connected():
     system.GetOutputPort("action").Eval(context)
     assert seen[0] is None
     assert seen[1].shape == (6, 8, 3) and (seen[1] == 7).all()
-
-
-# Which grasps the policy may take -------------------------------------------------------------
-
-def test_wall_clear_mask_keeps_the_open_fingers_off_the_walls():
-    # The limits found by scripted grasps near the +x wall (x = 0.675) with the fingers 80 mm
-    # open: closing along x, x = 0.61 cleared it and x = 0.622 landed on it; closing along y,
-    # x = 0.6555 cleared it and x = 0.665 landed on it.
-    heightmap = HeightmapFromObservation(_Observation([]), CLASSES, size=224, pixel_size=0.002)
-    angles = np.array([0.0, np.pi / 2])
-    allowed = WallClearMask(heightmap, angles, WORKSPACE, opening=0.08)
-
-    def Allowed(x, rotation):
-        row, column = np.round(heightmap.WorldToPixels([[x, 0.0]])[0]).astype(int)
-        return bool(allowed[rotation, row, column])
-
-    assert Allowed(0.61, 0) and not Allowed(0.622, 0)
-    assert Allowed(0.6555, 1) and not Allowed(0.665, 1)
-    assert Allowed(0.45, 0) and Allowed(0.45, 1)
-    # The same near the -y wall, with the roles of the two directions swapped.
-    row = np.round(heightmap.WorldToPixels([[0.45, -0.205]])[0]).astype(int)
-    assert allowed[0, row[0], row[1]] and not allowed[1, row[0], row[1]]
-
-
-def test_exclusion_mask_covers_a_failed_grasp_and_its_neighbours_only():
-    heightmap = HeightmapFromObservation(_Observation([]), CLASSES, size=224, pixel_size=0.002)
-    angles = np.arange(16) * np.pi / 16
-    # Direction pi - 0.05 is 0.05 rad from direction 0 (the pads are interchangeable).
-    allowed = ExclusionMask(heightmap, angles, ((0.5, 0.05, np.pi - 0.05),), radius=0.01,
-                            angle=0.2)
-    row, column = np.round(heightmap.WorldToPixels([[0.5, 0.05]])[0]).astype(int)
-    assert not allowed[0, row, column] and not allowed[15, row, column]
-    assert allowed[1:15, row, column].all()  # Other directions at the same cell.
-    assert allowed[0, row, column + 6] and not allowed[0, row, column + 4]  # 12 and 8 mm away.
-    assert allowed.sum() == allowed.size - 2 * (~allowed[0]).sum()
-
-
-def test_alg2_avoids_the_walls_and_a_grasp_that_failed_on_this_scene():
-    observation = _Observation([CU_PIECE, CUAL_PIECE])
-    rng = np.random.default_rng(0)
-    cu, cual = _RectangleCenter(*CU_PIECE[:4]), _RectangleCenter(*CUAL_PIECE[:4])
-
-    class TwoPeaks(_StubNetwork):
-        """Best at the Cu piece (0.95), second at the CuAl piece (0.9)."""
-
-        def Predict(self, heightmap):
-            prediction = super().Predict(heightmap)
-            row, column = (int(v) for v in np.round(heightmap.WorldToPixels(cual)[0]))
-            prediction.scores[0, row, column] = 0.9
-            return prediction
-
-    policy = PushGraspPolicy(TwoPeaks(0.95, cu, theta=np.pi / 2), PushGraspConfig(),
-                             MotionConfig())
-    first = policy(observation, rng)
-    assert (first.x, first.y, first.target_bin) == (cu[0], cu[1], "Cu")
-    failed = dataclasses.replace(observation, last_grasp_failed=True,
-                                 failed_grasps_on_scene=((first.x, first.y, first.theta),))
-    second = policy(failed, rng)
-    assert isinstance(second, GraspAction) and second.target_bin == "CuAl"
-    assert np.hypot(second.x - cual[0], second.y - cual[1]) < TINY.pixel_size
-    assert second.theta == 0.0 and second.confidence == pytest.approx(0.9)
-    # Every grasp excluded: a push.
-    nothing = PushGraspConfig(failed_grasp_exclusion_radius=1.0,
-                              failed_grasp_exclusion_angle=np.pi)
-    assert isinstance(PushGraspPolicy(TwoPeaks(0.95, cu), nothing, MotionConfig())(
-        failed, rng), PushAction)
-    # A best grasp whose finger would land on the +x wall gives way to the next best.
-    near_wall = PushGraspPolicy(TwoPeaks(0.95, (0.66, 0.0), theta=0.0), PushGraspConfig(),
-                                MotionConfig())(observation, rng)
-    assert near_wall.target_bin == "CuAl"
-
-
-def test_single_piece_mask_refuses_closing_over_two_pieces():
-    # Two 40 x 9 mm pieces side by side, 4 mm apart, and the CuAl piece well away.
-    pair = [CU_PIECE, (300, 246, 333, 253, "Cu")]
-    observation = _Observation(pair + [CUAL_PIECE])
-    heightmap = HeightmapFromObservation(observation, CLASSES, size=224, pixel_size=0.002)
-    angles = np.arange(16) * np.pi / 16
-    allowed = SinglePieceMask(heightmap, angles, opening=0.08)
-
-    def Cell(xy):
-        return tuple(np.round(heightmap.WorldToPixels([xy])[0]).astype(int))
-
-    between = (_RectangleCenter(*pair[0][:4]) + _RectangleCenter(*pair[1][:4])) / 2
-    assert not allowed[:, Cell(between)[0], Cell(between)[1]].any()
-    on_first = Cell(_RectangleCenter(*pair[0][:4]))
-    assert not allowed[:, on_first[0], on_first[1]].any()  # The pads reach the other one.
-    alone = Cell(_RectangleCenter(*CUAL_PIECE[:4]))
-    assert allowed[:, alone[0], alone[1]].all()
-    # The policy then pushes rather than grasp the pair, and grasps the lone piece.
-    policy = PushGraspPolicy(_StubNetwork(0.95, between, theta=np.pi / 2), PushGraspConfig(),
-                             MotionConfig())
-    assert isinstance(policy(_Observation(pair), np.random.default_rng(0)), PushAction)
-    free = PushGraspConfig(single_piece_grasps=False)
-    assert isinstance(PushGraspPolicy(_StubNetwork(0.95, between, theta=np.pi / 2), free,
-                                      MotionConfig())(_Observation(pair),
-                                                      np.random.default_rng(0)), GraspAction)

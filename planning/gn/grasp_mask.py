@@ -2,7 +2,8 @@
 
 The heightmap covers the tray's floor only, so the network cannot see the walls; and a grasp
 that failed without moving anything fails again on the unchanged scene (the simulation is
-deterministic, the network does not learn during an episode). Two masks, True where allowed:
+deterministic, the network does not learn during an episode). Three masks, True where
+allowed:
 
 - WallClearMask: the open fingers' footprint (their outer faces along the closing axis, the
   pads' length across) stays ``WALL_CLEARANCE`` inside the tray's inner walls. A finger that
@@ -14,11 +15,14 @@ deterministic, the network does not learn during an episode). Two masks, True wh
   multi-pick of mixed classes puts one of them into the wrong bin.
 """
 
+import dataclasses
+
 import cv2
 import numpy as np
 
+from planning.gn.config import GraspNetworkConfig
 from planning.gn.heightmap import Heightmap
-from planning.gn.network import GraspPrediction
+from planning.gn.network import GraspPrediction, PredictionFromScores
 from planning.policies.base import WorkspaceBounds
 from planning.policies.oracle import FINGER_OUTER_BEYOND_PAD, PAD_HALF_LENGTH
 
@@ -100,7 +104,7 @@ def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) ->
 
 
 def BestAllowedGrasp(prediction: GraspPrediction, allowed: np.ndarray,
-                     heightmap: Heightmap, angles: np.ndarray) -> GraspPrediction | None:
+                     heightmap: Heightmap, config: GraspNetworkConfig) -> GraspPrediction | None:
     """The prediction's best grasp among the allowed ones (its scores kept whole), or None.
 
     The prediction itself when its own (rotation, cell) is allowed.
@@ -109,10 +113,5 @@ def BestAllowedGrasp(prediction: GraspPrediction, allowed: np.ndarray,
         return prediction
     if not allowed.any():
         return None
-    masked = np.where(allowed, prediction.scores, -np.inf)
-    rotation, row, column = np.unravel_index(int(np.argmax(masked)), masked.shape)
-    x, y = heightmap.PixelsToWorld([row], [column])[0]
-    return GraspPrediction(x=float(x), y=float(y), theta=float(angles[rotation]),
-                           confidence=float(prediction.scores[rotation, row, column]),
-                           rotation_index=int(rotation), row=int(row), column=int(column),
-                           scores=prediction.scores)
+    best = PredictionFromScores(np.where(allowed, prediction.scores, -np.inf), heightmap, config)
+    return dataclasses.replace(best, scores=prediction.scores)

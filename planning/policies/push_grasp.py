@@ -104,7 +104,7 @@ class PushGraspPolicy:
                                  self._config.failed_grasp_exclusion_angle)
         if self._config.single_piece_grasps:
             allowed &= SinglePieceMask(heightmap, angles, self._motion.pregrasp_opening)
-        return BestAllowedGrasp(prediction, allowed, heightmap, angles)
+        return BestAllowedGrasp(prediction, allowed, heightmap, self._network.config)
 
     def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
                    rng: np.random.Generator) -> PushAction:

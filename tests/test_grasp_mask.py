@@ -1,0 +1,117 @@
+"""Which of the Grasp Network's grasps the push-grasp policy may take (gn/grasp_mask.py)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from gn_scenes import (
+    CLASSES,
+    CU_PIECE,
+    CUAL_PIECE,
+    TINY,
+    WORKSPACE,
+    RectangleCenter,
+    SceneObservation,
+    StubNetwork,
+)
+
+from planning.actions import GraspAction, PushAction
+from planning.gn.grasp_mask import ExclusionMask, SinglePieceMask, WallClearMask
+from planning.gn.heightmap import HeightmapFromObservation
+from planning.policies.push_grasp import PushGraspPolicy
+from scrapsort.scenario import MotionConfig, PushGraspConfig
+
+
+def test_wall_clear_mask_keeps_the_open_fingers_off_the_walls():
+    # The limits found by scripted grasps near the +x wall (x = 0.675) with the fingers 80 mm
+    # open: closing along x, x = 0.61 cleared it and x = 0.622 landed on it; closing along y,
+    # x = 0.6555 cleared it and x = 0.665 landed on it.
+    heightmap = HeightmapFromObservation(SceneObservation([]), CLASSES, size=224, pixel_size=0.002)
+    angles = np.array([0.0, np.pi / 2])
+    allowed = WallClearMask(heightmap, angles, WORKSPACE, opening=0.08)
+
+    def Allowed(x, rotation):
+        row, column = np.round(heightmap.WorldToPixels([[x, 0.0]])[0]).astype(int)
+        return bool(allowed[rotation, row, column])
+
+    assert Allowed(0.61, 0) and not Allowed(0.622, 0)
+    assert Allowed(0.6555, 1) and not Allowed(0.665, 1)
+    assert Allowed(0.45, 0) and Allowed(0.45, 1)
+    # The same near the -y wall, with the roles of the two directions swapped.
+    row = np.round(heightmap.WorldToPixels([[0.45, -0.205]])[0]).astype(int)
+    assert allowed[0, row[0], row[1]] and not allowed[1, row[0], row[1]]
+
+
+def test_exclusion_mask_covers_a_failed_grasp_and_its_neighbours_only():
+    heightmap = HeightmapFromObservation(SceneObservation([]), CLASSES, size=224, pixel_size=0.002)
+    angles = np.arange(16) * np.pi / 16
+    # Direction pi - 0.05 is 0.05 rad from direction 0 (the pads are interchangeable).
+    allowed = ExclusionMask(heightmap, angles, ((0.5, 0.05, np.pi - 0.05),), radius=0.01,
+                            angle=0.2)
+    row, column = np.round(heightmap.WorldToPixels([[0.5, 0.05]])[0]).astype(int)
+    assert not allowed[0, row, column] and not allowed[15, row, column]
+    assert allowed[1:15, row, column].all()  # Other directions at the same cell.
+    assert allowed[0, row, column + 6] and not allowed[0, row, column + 4]  # 12 and 8 mm away.
+    assert allowed.sum() == allowed.size - 2 * (~allowed[0]).sum()
+
+
+def test_alg2_avoids_the_walls_and_a_grasp_that_failed_on_this_scene():
+    observation = SceneObservation([CU_PIECE, CUAL_PIECE])
+    rng = np.random.default_rng(0)
+    cu, cual = RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])
+
+    class TwoPeaks(StubNetwork):
+        """Best at the Cu piece (0.95), second at the CuAl piece (0.9)."""
+
+        def Predict(self, heightmap):
+            prediction = super().Predict(heightmap)
+            row, column = (int(v) for v in np.round(heightmap.WorldToPixels(cual)[0]))
+            prediction.scores[0, row, column] = 0.9
+            return prediction
+
+    policy = PushGraspPolicy(TwoPeaks(0.95, cu, theta=np.pi / 2), PushGraspConfig(),
+                             MotionConfig())
+    first = policy(observation, rng)
+    assert (first.x, first.y, first.target_bin) == (cu[0], cu[1], "Cu")
+    failed = dataclasses.replace(observation, last_grasp_failed=True,
+                                 failed_grasps_on_scene=((first.x, first.y, first.theta),))
+    second = policy(failed, rng)
+    assert isinstance(second, GraspAction) and second.target_bin == "CuAl"
+    assert np.hypot(second.x - cual[0], second.y - cual[1]) < TINY.pixel_size
+    assert second.theta == 0.0 and second.confidence == pytest.approx(0.9)
+    # Every grasp excluded: a push.
+    nothing = PushGraspConfig(failed_grasp_exclusion_radius=1.0,
+                              failed_grasp_exclusion_angle=np.pi)
+    assert isinstance(PushGraspPolicy(TwoPeaks(0.95, cu), nothing, MotionConfig())(
+        failed, rng), PushAction)
+    # A best grasp whose finger would land on the +x wall gives way to the next best.
+    near_wall = PushGraspPolicy(TwoPeaks(0.95, (0.66, 0.0), theta=0.0), PushGraspConfig(),
+                                MotionConfig())(observation, rng)
+    assert near_wall.target_bin == "CuAl"
+
+
+def test_single_piece_mask_refuses_closing_over_two_pieces():
+    # Two 40 x 9 mm pieces side by side, 4 mm apart, and the CuAl piece well away.
+    pair = [CU_PIECE, (300, 246, 333, 253, "Cu")]
+    observation = SceneObservation(pair + [CUAL_PIECE])
+    heightmap = HeightmapFromObservation(observation, CLASSES, size=224, pixel_size=0.002)
+    angles = np.arange(16) * np.pi / 16
+    allowed = SinglePieceMask(heightmap, angles, opening=0.08)
+
+    def Cell(xy):
+        return tuple(np.round(heightmap.WorldToPixels([xy])[0]).astype(int))
+
+    between = (RectangleCenter(*pair[0][:4]) + RectangleCenter(*pair[1][:4])) / 2
+    assert not allowed[:, Cell(between)[0], Cell(between)[1]].any()
+    on_first = Cell(RectangleCenter(*pair[0][:4]))
+    assert not allowed[:, on_first[0], on_first[1]].any()  # The pads reach the other one.
+    alone = Cell(RectangleCenter(*CUAL_PIECE[:4]))
+    assert allowed[:, alone[0], alone[1]].all()
+    # The policy then pushes rather than grasp the pair, and grasps the lone piece.
+    policy = PushGraspPolicy(StubNetwork(0.95, between, theta=np.pi / 2), PushGraspConfig(),
+                             MotionConfig())
+    assert isinstance(policy(SceneObservation(pair), np.random.default_rng(0)), PushAction)
+    free = PushGraspConfig(single_piece_grasps=False)
+    assert isinstance(PushGraspPolicy(StubNetwork(0.95, between, theta=np.pi / 2), free,
+                                      MotionConfig())(SceneObservation(pair),
+                                                      np.random.default_rng(0)), GraspAction)
