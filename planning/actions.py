@@ -101,3 +101,5 @@ class ActionRecord:
     pieces_disturbed: list[str] = dataclasses.field(default_factory=list)
     # Largest distance between the commanded and the actual tcp position, m.
     tracking_error: float = 0.0
+    # Release retries (shakes) the grasp needed because a piece stayed on a pad.
+    release_retries: int = 0

@@ -91,6 +91,10 @@ class MotionBuilder:
     def Hold(self, duration: float, phase: str | None = None) -> None:
         self.MoveTo(self.pose, duration, phase)
 
+    def MarkPhase(self, phase: str, start_time: float) -> None:
+        """Names the segments from ``start_time`` to now as one phase."""
+        self._phases[phase] = (start_time, self.time)
+
     def SetOpening(self, opening: float) -> None:
         """Commands the pads to this opening from the current time on."""
         if self._opening_times[-1] == self.time:

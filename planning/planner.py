@@ -28,7 +28,7 @@ from planning.judge import (
 )
 from planning.motion import MotionPlan
 from planning.policy_system import PolicyRequest
-from planning.primitives import PlanGrasp, PlanPush, PrimitiveGeometry
+from planning.primitives import PlanGrasp, PlanPush, PlanReleaseRetry, PrimitiveGeometry
 from scrapsort.scenario import EpisodeConfig
 
 # A contact force above this between the fingers and a piece before the pads close means the
@@ -71,8 +71,10 @@ class PlannerState:
     width_at_close: float | None = None
     width_after_lift: float | None = None
     held_after_lift: tuple[str, ...] = ()
-    # Pieces still in the air when the pads have opened over the bin (None until then).
+    # Pieces still in the air when the pads have opened over the bin, after the last release
+    # retry (None until then), and the retries made (motion.release_retries).
     held_after_release: tuple[str, ...] | None = None
+    release_retries: int = 0
     # Finger contact force at the top of the lift, and the held pieces' poses in the finger
     # frame then; the largest slip since; finger forces by piece body; the tcp's largest
     # tracking error while it reaches (REACH_PHASE).
@@ -238,9 +240,18 @@ class Planner(LeafSystem):
         release = plan.phases.get("release")
         if release is not None and time >= release[1] and state.held_after_release is None:
             positions = PiecePositions(poses, self._pieces)
-            updates["held_after_release"] = tuple(
-                piece.name for piece, p in zip(self._pieces, positions, strict=True)
-                if p[2] > self._regions.held_height)
+            held = tuple(piece.name for piece, p in zip(self._pieces, positions, strict=True)
+                         if p[2] > self._regions.held_height)
+            if held and state.release_retries < self._geometry.motion.release_retries:
+                # A piece stayed on a pad: shake it off (re-closing first from the second try
+                # on) before going home. The earlier phases keep their times.
+                retry = PlanReleaseRetry(time, plan.PoseAt(release[1]),
+                                         state.release_retries >= 1, self._geometry)
+                plan = dataclasses.replace(retry, phases={**plan.phases, **retry.phases})
+                updates["plan"] = plan
+                updates["release_retries"] = state.release_retries + 1
+            else:
+                updates["held_after_release"] = held
         if state.X_FPieces_lift and release is not None and time <= release[0]:
             slip = state.slip or 0.0
             for body_index, X_FP_lift in state.X_FPieces_lift:
@@ -295,7 +306,7 @@ class Planner(LeafSystem):
             state, mode=Mode.EXECUTING, mode_start_time=time, plan=plan, action=action,
             action_start_time=time, locations_before=locations, positions_before=positions,
             peak_force=0.0, approach_force=0.0, width_at_close=None, width_after_lift=None,
-            held_after_lift=(), held_after_release=None, force_at_lift=None,
+            held_after_lift=(), held_after_release=None, release_retries=0, force_at_lift=None,
             X_FPieces_lift=(), slip=None,
             forces_by_body=(), tracking_error=0.0,
         )
@@ -339,6 +350,7 @@ class Planner(LeafSystem):
             neighbour_contact_force=round(neighbour_force, 3),
             pieces_disturbed=[name for name in judgement.pieces_moved if name not in carried],
             tracking_error=round(state.tracking_error, 5),
+            release_retries=state.release_retries,
         )
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":

@@ -62,6 +62,36 @@ def PlanGrasp(action: GraspAction, start_time: float, X_WT_start: RigidTransform
     return builder.Build()
 
 
+def PlanReleaseRetry(start_time: float, X_WT_start: RigidTransform, reclose: bool,
+                     geometry: PrimitiveGeometry) -> MotionPlan:
+    """Frees a piece that stayed on a pad after the release, then returns home.
+
+    From the release pose, with the pads open: optionally closes and reopens the pads (a piece
+    wedged on one pad is pushed off it by the other), then shakes the gripper along its closing
+    axis, the direction in which a bent piece clipped around a pad slides off it. The phase
+    "release" ends when the shaking does.
+    """
+    motion = geometry.motion
+    builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
+    if reclose:
+        builder.SetOpening(0.0)
+        builder.Hold(geometry.CloseDuration(motion.pregrasp_opening))
+        builder.SetOpening(motion.pregrasp_opening)
+        builder.Hold(geometry.CloseDuration(motion.pregrasp_opening))
+    shake_start = builder.time
+    x, y, z = X_WT_start.translation()
+    theta = ClosingAxisAngle(X_WT_start)
+    stroke = motion.shake_amplitude * np.array([np.cos(theta), np.sin(theta)])
+    for _ in range(motion.shake_cycles):
+        for sign in (1.0, -1.0):
+            builder.MoveTo(TopDownGripperPose(x + sign * stroke[0], y + sign * stroke[1], z,
+                                              theta), motion.shake_period / 2)
+    builder.MoveTo(X_WT_start, motion.shake_period / 4)
+    builder.MarkPhase("release", shake_start)
+    builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
+    return builder.Build()
+
+
 def PlanGraspLift(x: float, y: float, theta: float, start_time: float,
                   geometry: PrimitiveGeometry) -> MotionPlan:
     """The grasp primitive up to the top of its lift, from above (x, y) at travel height.

@@ -144,6 +144,14 @@ class MotionConfig:
     release_height: float = 0.16
     # Opening commanded before a grasp, m (the 2F-85 opens up to 0.085).
     pregrasp_opening: float = 0.08
+    # A piece can stay wedged on a pad when the pads open over the bin (a bent tube clipped
+    # around it). The planner then tries again, up to ``release_retries`` times: it shakes the
+    # gripper along its closing axis (``shake_cycles`` strokes of +-``shake_amplitude`` m, each
+    # ``shake_period`` s); from the second try on, it closes and reopens the pads first.
+    release_retries: int = 2
+    shake_amplitude: float = 0.02
+    shake_cycles: int = 3
+    shake_period: float = 0.2
     # Push: sweep length, m; height of the brush above the tray floor while sweeping, m;
     # sweep duration, s; run-up distance before the push start point, m.
     push_length: float = 0.10
@@ -421,6 +429,13 @@ def ValidateScenario(scenario: Scenario) -> None:
             raise UserInputError(f"episode.push_grasp.{name} must be 0 (none) or positive")
     if scenario.episode.max_actions < 1:
         raise UserInputError("episode.max_actions must be at least 1")
+    motion = scenario.motion
+    if motion.release_retries < 0 or motion.shake_cycles < 1:
+        raise UserInputError("motion.release_retries must be 0 (none) or more, and "
+                             "motion.shake_cycles at least 1")
+    for name in ("shake_amplitude", "shake_period"):
+        if not getattr(motion, name) > 0.0:
+            raise UserInputError(f"motion.{name} must be positive, got {getattr(motion, name)}")
     sleep = scenario.sleep
     for name in ("linear_speed", "angular_speed", "still_time", "tool_distance",
                  "piece_distance", "check_interval"):

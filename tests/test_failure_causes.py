@@ -24,6 +24,13 @@ def _Grasp(x, y, theta, target_bin="Cu"):
     return {"type": "grasp", "x": x, "y": y, "theta": theta, "target_bin": target_bin}
 
 
+# The bent tube that stays wedged on a pad after the release (see "stuck_to_gripper").
+STUCK_SCENE = {
+    "random_seed": 23,
+    "scrap": {"longest_dimension_range": [0.04, 0.06]},
+    "episode": {"script": [_Grasp(0.452, 0.0, 1.5015)]},
+}
+
 SCENES = {
     # Closing on an empty patch of the tray.
     "missed": {"episode": {"script": [_Grasp(0.55, 0.1, 0.0)]}},
@@ -53,14 +60,11 @@ SCENES = {
         "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
         "episode": {"script": [_Grasp(0.4308, 0.0, 1.45, "CuAl")]},
     },
-    # A copper piece (scrap seed 23) grasped across its middle stays on a pad when the pads
-    # open over the bin (seen in seeded episodes too; see README, Known limitations). Found by
-    # trying seeds 16-23 at three grasp points each; x = 0.452 and 0.456 both stick.
-    "stuck_to_gripper": {
-        "random_seed": 23,
-        "scrap": {"longest_dimension_range": [0.04, 0.06]},
-        "episode": {"script": [_Grasp(0.452, 0.0, 1.5015)]},
-    },
+    # A bent copper tube (scrap seed 23) grasped across its middle stays on a pad when the pads
+    # open over the bin: the pad is wedged between the tube's two end segments. Found by trying
+    # seeds 16-23 at three grasp points each; x = 0.452 and 0.456 both stick. Without release
+    # retries (motion.release_retries) it stays stuck.
+    "stuck_to_gripper": STUCK_SCENE | {"motion": {"release_retries": 0}},
     # The episode's time budget ends in the middle of a grasp.
     "timeout": {"episode": {"max_sim_time": 3.0, "script": [_Grasp(0.45, 0.0, math.pi / 2)]}},
 }
@@ -116,3 +120,14 @@ def test_grasps_by_the_wall_are_judged_by_what_the_fingers_met(x, theta, cause, 
     assert record["failure_cause"] == cause
     assert record["peak_finger_contact_force"] == 0.0  # No piece was touched.
     assert record["tracking_error"] < 0.03
+
+
+def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):
+    """The "stuck_to_gripper" scene with the default release retries: the shake frees it."""
+    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(_Merged(STUCK_SCENE)))
+    RunEpisode(scenario, tmp_path, record_replay=False, show_progress=False)
+    (record,) = [json.loads(line) for line in
+                 (tmp_path / "episode.jsonl").read_text().splitlines()]
+    assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
+    assert record["pieces_into_bins"] == {"scrap_000": "Cu"}
+    assert record["release_retries"] >= 1
