@@ -3,12 +3,14 @@
 ``GraspTrialRunner`` draws a scene (N pieces, N uniform in a range, dropped as a pile or
 scattered with the station's ``SampleDropPoses``), lets it settle, shows it to the camera, and
 executes grasps (x, y, theta) with the grasp primitive's own tcp trajectory (pre-grasp above,
-top-down approach, close, lift). Each grasp is judged from the plant state at the top of the
-lift: a piece is grasped if it is lifted above the tray (``HELD_HEIGHT_ABOVE_FLOOR``) and held,
-that is in contact with a finger or with another held piece. Its reward follows
-planning/gn/rewards.py as if the grasped pieces went into the bin of the main one (the grasped
-piece nearest the pads' centre): +1 one piece (or several of one class), -1 several of mixed
-classes, 0 nothing.
+top-down approach, close, lift), then carries what it holds towards the bins, as the arm would
+(``carry_distance``). Each grasp is judged from the plant state at the end of that carry: a
+piece is grasped if it is lifted above the tray (``HELD_HEIGHT_ABOVE_FLOOR``) and held, that is
+in contact with a finger or with another held piece. A pinch that holds through the lift but
+not through the carry's accelerations earns nothing, as it sorts nothing in an episode. Its
+reward follows planning/gn/rewards.py as if the grasped pieces went into the bin of the main
+one (the grasped piece nearest the pads' centre): +1 one piece (or several of one class), -1
+several of mixed classes, 0 nothing.
 
 Grasped pieces, and pieces that left the tray, are parked: moved below the table, locked
 (``RigidBody.Lock``) and filtered out of every collision. The gripper returns to its home above
@@ -75,8 +77,12 @@ class GraspTrialConfig:
     max_consecutive_failures: int = 5
     # Scenes that draw their pieces from one generated batch (and share one built diagram).
     scenes_per_batch: int = 20
-    # How long the gripper holds at the top of the lift before the judge looks, s: a piece
-    # that slips out falls below the held height by then.
+    # After the lift, the gripper carries what it holds this far towards the bins (the mean of
+    # their centres) at travel height, in the carry time of the grasp primitive
+    # (motion.move_duration), m; 0 judges at the top of the lift.
+    carry_distance: float = 0.3
+    # How long the gripper holds after the lift (and the carry) before the judge looks, s: a
+    # piece that slips out falls below the held height by then.
     hold_duration: float = 0.25
     # The gripper waits with its tcp this far above the camera, out of its view, m.
     home_above_camera: float = 0.1
@@ -94,20 +100,22 @@ def ValidateGraspTrialConfig(config: GraspTrialConfig) -> None:
         raise UserInputError("pile_probability must be within 0 to 1")
     if config.max_consecutive_failures < 1 or config.scenes_per_batch < 1:
         raise UserInputError("max_consecutive_failures and scenes_per_batch must be positive")
+    if not config.carry_distance >= 0.0:
+        raise UserInputError("carry_distance must be 0 (none) or positive")
 
 
 @dataclasses.dataclass(frozen=True)
 class GraspTrialResult:
-    """What one grasp did, judged from the plant state at the top of its lift."""
+    """What one grasp did, judged from the plant state after its lift and carry."""
 
     x: float  # Grasp point, world frame, m.
     y: float
     theta: float  # Direction of the line between the pads, rad.
     outcome: Outcome  # SORTED_CORRECTLY, MULTI_PICK or MISSED.
     reward: float  # +1, 0 or -1 (planning/gn/rewards.py).
-    grasped: tuple[str, ...]  # Pieces held at the top of the lift, main piece first.
+    grasped: tuple[str, ...]  # Pieces held after the lift and carry, main piece first.
     grasped_classes: tuple[str, ...]
-    width_after_lift: float  # Pad opening at the top of the lift, m.
+    width_after_lift: float  # Pad opening when judged (after the lift and carry), m.
     scene_index: int  # The scene the grasp was made in.
     pieces_before: int  # Pieces in the tray before the grasp.
     pieces_left: int  # Pieces left in that scene's tray after it.
@@ -392,7 +400,8 @@ class GraspTrialRunner:
         start_time = context.get_time()
         scene_index, pieces_before = self.scene_index, len(scene.in_tray)
         opening = self._scenario.motion.pregrasp_opening
-        plan = PlanGraspLift(x, y, theta, start_time, self._geometry)
+        carry_to = self._CarryTarget(x, y)
+        plan = PlanGraspLift(x, y, theta, start_time, self._geometry, carry_to)
         self._PlaceGripper(plan.PoseAt(start_time), opening)
         follower = scene.simulator.get_system().GetSubsystemByName("gantry.follower")
         follower.SetPlan(follower.GetMyMutableContextFromRoot(context), plan)
@@ -402,7 +411,7 @@ class GraspTrialRunner:
             if not IsSimulationBlowUp(error):
                 raise
             return self._SimulationFailed(x, y, theta, scene_index, pieces_before, started)
-        grasped = self._Judge(scene.in_tray, x, y)
+        grasped = self._Judge(scene.in_tray, *carry_to)
         station = scene.simulator.get_system()
         width = float(station.GetOutputPort("gripper.width").Eval(
             station.GetMyContextFromRoot(context))[0])
@@ -470,8 +479,17 @@ class GraspTrialRunner:
                    | (positions[:, 2] < self._floor - 0.02))
         return [name for name, out in zip(names, outside, strict=True) if out]
 
+    def _CarryTarget(self, x: float, y: float) -> tuple[float, float]:
+        """Where the carry after a grasp at (x, y) ends: ``carry_distance`` towards the bins."""
+        bins = np.mean([center[:2] for center in self._geometry.bin_centers.values()], axis=0)
+        direction = bins - np.array([x, y])
+        norm = float(np.linalg.norm(direction))
+        direction = direction / norm if norm > 1e-9 else np.array([1.0, 0.0])
+        target = np.array([x, y]) + self._config.carry_distance * direction
+        return float(target[0]), float(target[1])
+
     def _Judge(self, names: list[str], x: float, y: float) -> list[str]:
-        """The pieces held at the top of the lift, the one nearest the pads' centre first."""
+        """The pieces held now by the pads centred over (x, y), the nearest one first."""
         scene = self._scene
         station = scene.simulator.get_system()
         context = station.GetMyContextFromRoot(scene.simulator.get_context())

@@ -93,16 +93,21 @@ def PlanReleaseRetry(start_time: float, X_WT_start: RigidTransform, reclose: boo
 
 
 def PlanGraspLift(x: float, y: float, theta: float, start_time: float,
-                  geometry: PrimitiveGeometry) -> MotionPlan:
-    """The grasp primitive up to the top of its lift, from above (x, y) at travel height.
+                  geometry: PrimitiveGeometry,
+                  carry_to: tuple[float, float] | None = None) -> MotionPlan:
+    """The grasp primitive up to the top of its lift, from above (x, y) at travel height, and
+    optionally on at travel height to ``carry_to`` (x, y) in the primitive's carry time.
 
-    The segments are PlanGrasp's own (pre-grasp, approach, close, lift); the training's
+    The segments are PlanGrasp's own (pre-grasp, approach, close, lift, carry); the training's
     floating gripper starts there instead of flying in from home.
     """
-    X_WT_start = TopDownGripperPose(x, y, geometry.floor_height
-                                    + geometry.motion.travel_height, theta)
+    z_travel = geometry.floor_height + geometry.motion.travel_height
+    X_WT_start = TopDownGripperPose(x, y, z_travel, theta)
     builder = MotionBuilder(start_time, X_WT_start, geometry.motion.pregrasp_opening)
     _ApproachCloseLift(builder, x, y, theta, geometry)
+    if carry_to is not None and tuple(carry_to) != (x, y):
+        builder.MoveTo(TopDownGripperPose(*carry_to, z_travel, theta),
+                       geometry.motion.move_duration, "carry")
     return builder.Build()
 
 

@@ -7,7 +7,7 @@
                      [--load-model FILE] [--out DIR]
   scrapsort train-maskrcnn --dataset DIR --config {default,paper,tiny} --out DIR [--epochs N]
   scrapsort train-gn --scenario NAME --config {default,tiny,paper} --out DIR --grasps N
-                     [--seed S] [--threads T] [--set YAML] [--training YAML]
+                     [--seed S] [--threads T] [--set YAML] [--training YAML] [--init CKPT]
   scrapsort campaign --scenario NAME --episodes N --seeds A:B --policy P --workers K --out DIR
                      [--ray [ADDRESS]]
   scrapsort analyze DIR [--compare DIR2] [--out REPORT_DIR]
@@ -108,7 +108,8 @@ def _TrainGnCommand(arguments: argparse.Namespace) -> int:
                                out=pathlib.Path(arguments.out), grasps=arguments.grasps,
                                seed=arguments.seed, threads=arguments.threads,
                                overrides=arguments.set,
-                               training=TrainingConfigFromYaml(arguments.training))
+                               training=TrainingConfigFromYaml(arguments.training),
+                               init=arguments.init and pathlib.Path(arguments.init))
     print(json.dumps(status, indent=2))
     return 0
 
@@ -264,6 +265,8 @@ def MakeParser() -> argparse.ArgumentParser:
                           help="YAML overrides of the training schedule (GraspTrainingConfig "
                                "in planning/gn/train.py), e.g. \"{trials: {pieces_per_scene: "
                                "[4, 16], pile_probability: 0.9}}\"")
+    train_gn.add_argument("--init", help="Grasp Network checkpoint (same config and classes) "
+                                         "whose weights a new run starts from")
     train_gn.set_defaults(handler=_TrainGnCommand)
 
     campaign = commands.add_parser(

@@ -355,7 +355,7 @@ def test_alg2_thresholds_choose_push_or_grasp(confidence, last_grasp_failed, pus
     assert ChoosesPush(confidence, last_grasp_failed, strict)
 
 
-def test_alg2_target_bin_is_the_class_under_the_grasp_or_the_nearest():
+def test_alg2_target_bin_is_the_class_the_pads_close_over_or_the_nearest():
     observation = SceneObservation([CU_PIECE, CUAL_PIECE])
     rng = np.random.default_rng(0)
     network = StubNetwork(0.9, RectangleCenter(*CUAL_PIECE[:4]))
@@ -363,13 +363,25 @@ def test_alg2_target_bin_is_the_class_under_the_grasp_or_the_nearest():
     assert action.target_bin == "CuAl"
     heightmap = network.heightmaps[0]
     assert heightmap.size == TINY.heightmap_size and heightmap.classes == CLASSES
-    # Floor just beside the CuAl piece (farther from the Cu one).
-    beside = RectangleCenter(*CUAL_PIECE[:4]) + np.array([0.0, 0.02])
-    action = PushGraspPolicy(StubNetwork(0.9, beside), PushGraspConfig(),
+    cu, cual = RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])
+    # A small Cu piece and a CuAl one at right angles; the grasp is on the floor nearer a
+    # CuAl cell, but the pads, closing along x, reach the Cu piece only: it goes to the Cu bin.
+    small_cu, small_cual = (340, 280, 348, 300, "Cu"), (300, 292, 320, 298, "CuAl")
+    corner = SceneObservation([small_cu, small_cual])
+    point = RectangleCenter(*small_cual[:4]) + np.array([0.011, 0.013])
+    network = StubNetwork(0.9, point, theta=0.0)
+    action = PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(corner, rng)
+    assert network.heightmaps[0].ClassAt(point) == "CuAl"
+    assert isinstance(action, GraspAction) and action.target_bin == "Cu"
+    # Where the pads close over no piece (only without single_piece_grasps, which refuses
+    # such grasps), the class of the nearest cell that shows one.
+    anywhere = PushGraspConfig(single_piece_grasps=False)
+    beside = cual + np.array([0.0, 0.02])
+    action = PushGraspPolicy(StubNetwork(0.9, beside, theta=0.0), anywhere,
                              MotionConfig())(observation, rng)
     assert action.target_bin == "CuAl"
-    beside = RectangleCenter(*CU_PIECE[:4]) + np.array([-0.03, -0.01])
-    action = PushGraspPolicy(StubNetwork(0.9, beside), PushGraspConfig(),
+    beside = cu + np.array([-0.03, -0.01])
+    action = PushGraspPolicy(StubNetwork(0.9, beside, theta=np.pi / 2), anywhere,
                              MotionConfig())(observation, rng)
     assert action.target_bin == "Cu"
 

@@ -90,7 +90,7 @@ def test_alg2_avoids_the_walls_and_a_grasp_that_failed_on_this_scene():
     assert near_wall.target_bin == "CuAl"
 
 
-def test_single_piece_mask_refuses_closing_over_two_pieces():
+def test_single_piece_mask_refuses_closing_over_two_pieces_or_none():
     # Two 40 x 9 mm pieces side by side, 4 mm apart, and the CuAl piece well away.
     pair = [CU_PIECE, (300, 246, 333, 253, "Cu")]
     observation = SceneObservation(pair + [CUAL_PIECE])
@@ -107,6 +107,9 @@ def test_single_piece_mask_refuses_closing_over_two_pieces():
     assert not allowed[:, on_first[0], on_first[1]].any()  # The pads reach the other one.
     alone = Cell(RectangleCenter(*CUAL_PIECE[:4]))
     assert allowed[:, alone[0], alone[1]].all()
+    # Closing over no piece at all is a sure miss.
+    empty_floor = Cell(RectangleCenter(*CUAL_PIECE[:4]) + np.array([0.0, 0.1]))
+    assert not allowed[:, empty_floor[0], empty_floor[1]].any()
     # The policy then pushes rather than grasp the pair, and grasps the lone piece.
     policy = PushGraspPolicy(StubNetwork(0.95, between, theta=np.pi / 2), PushGraspConfig(),
                              MotionConfig())

@@ -11,8 +11,10 @@ allowed:
 - ExclusionMask: cells within ``radius`` of a failed grasp at rotations within ``angle`` of
   its direction (modulo pi: the pads are interchangeable).
 - SinglePieceMask: the region the pads close over (the opening between them, a pad's length
-  across) overlaps at most one detected piece. Closing on two pieces lifts both, and a
-  multi-pick of mixed classes puts one of them into the wrong bin.
+  across) overlaps exactly one detected piece. Closing on two pieces lifts both, and a
+  multi-pick of mixed classes puts one of them into the wrong bin; closing on none is a miss.
+
+ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
 
 import dataclasses
@@ -82,7 +84,7 @@ def ClosingRegionKernel(theta: float, opening: float, pixel_size: float) -> np.n
 
 
 def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
-    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over at most one
+    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over exactly one
     detection (counting those with at least OVERLAP_CELLS cells in the region)."""
     size = heightmap.size
     kernels = [ClosingRegionKernel(float(theta), opening, heightmap.pixel_size)
@@ -100,7 +102,27 @@ def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) ->
         for rotation, kernel in enumerate(kernels):
             cells = cv2.filter2D(piece, -1, kernel, borderType=cv2.BORDER_CONSTANT)
             counts[rotation, r0:r1, c0:c1] += cells >= OVERLAP_CELLS - 0.5
-    return counts <= 1
+    return counts == 1
+
+
+def ClassClosedOver(heightmap: Heightmap, theta: float, row: int, column: int,
+                    opening: float) -> str | None:
+    """The class with the most cells in the region that pads open by ``opening`` across
+    ``theta`` close over at cell (row, column); None if no detection shows there.
+
+    The cell itself may be empty floor (the network can aim beside a piece); the pads still
+    close over the piece beside it, and that piece's class names the bin.
+    """
+    kernel = ClosingRegionKernel(theta, opening, heightmap.pixel_size) > 0
+    half = kernel.shape[0] // 2
+    size = heightmap.size
+    r0, r1 = max(row - half, 0), min(row + half + 1, size)
+    c0, c1 = max(column - half, 0), min(column + half + 1, size)
+    region = kernel[r0 - row + half:r1 - row + half, c0 - column + half:c1 - column + half]
+    counts = heightmap.class_masks[:, r0:r1, c0:c1][:, region].sum(axis=1)
+    if not counts.any():
+        return None
+    return heightmap.classes[int(np.argmax(counts))]
 
 
 def BestAllowedGrasp(prediction: GraspPrediction, allowed: np.ndarray,

@@ -57,7 +57,7 @@ from diagrams.grasp_trials import (
 from perception.datasets.coco import WriteJsonAtomically
 from planning.gn.checkpoint import LoadCheckpoint, ReadCheckpoint, SaveCheckpoint
 from planning.gn.config import CONFIGS
-from planning.gn.grasp_mask import WallClearMask
+from planning.gn.grasp_mask import SinglePieceMask, WallClearMask
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import GraspNetwork, HeightmapToInput, RotationAngles
 from planning.gn.replay import ReplayBuffer
@@ -169,6 +169,13 @@ def Epsilon(config: GraspTrainingConfig, grasp: int) -> float:
 
 def _ConfigToJson(config) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(config)))
+
+
+def _FileDigest(path: pathlib.Path) -> str:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()[:20]
+    except OSError as error:
+        raise UserInputError(f"cannot read --init checkpoint {path}: {error.strerror}") from None
 
 
 def _ScenarioFingerprint(scenario: Scenario) -> str:
@@ -311,6 +318,7 @@ def _Describe(grasp: int, grasps: int, chosen: ChosenGrasp, result: GraspTrialRe
 def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path, grasps: int,
                       seed: int = 0, threads: int | None = None, overrides: str | None = None,
                       training: GraspTrainingConfig | None = None,
+                      init: pathlib.Path | None = None,
                       cache_dir: pathlib.Path | None = None,
                       progress: Callable[[str], None] | None = None) -> dict:
     """Trains (or resumes) a run; returns the final training.json contents.
@@ -324,6 +332,8 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
         threads: CPU threads of torch (default: all).
         overrides: YAML overrides of the scenario's fields.
         training: The schedule; GraspTrainingConfig() if not given.
+        init: A Grasp Network checkpoint of the same config and classes whose weights a new
+            run starts from (fine-tuning); the optimizer and replay buffer start empty.
         cache_dir: Where generated scrap meshes are cached (default: the user cache).
         progress: Called with one line per grasp (default: print to stderr).
 
@@ -344,6 +354,9 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
     arguments = {"scenario": scenario_name, "scenario_fingerprint":
                  _ScenarioFingerprint(scenario), "config": config_name, "grasps": grasps,
                  "seed": seed, "training": _ConfigToJson(training)}
+    if init is not None:
+        init = pathlib.Path(init)
+        arguments["init"] = {"path": str(init), "sha256": _FileDigest(init)}
     training_path = OpenRunFolder(out, arguments, TRAINING_FILE, "Grasp Network training run")
     torch.set_num_threads(threads or os.cpu_count() or 1)
     say = progress or (lambda message: print(message, file=sys.stderr, flush=True))
@@ -351,6 +364,8 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
     runner = GraspTrialRunner(scenario, training.trials, seed=seed, cache_dir=cache_dir)
     torch.manual_seed(seed)
     network = GraspNetwork(CONFIGS[config_name], classes)
+    if init is not None:
+        network, _ = LoadCheckpoint(init, classes, config_name)
     buffer = ReplayBuffer(training.replay_capacity)
     rows, start, best, payload = [], 0, -1.0, None
     if (out / "last.pt").is_file():
@@ -381,8 +396,13 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
         heightmap = HeightmapFromObservation(observation, classes, config.heightmap_size,
                                              config.pixel_size)
         epsilon = Epsilon(training, grasp)
-        allowed = WallClearMask(heightmap, RotationAngles(config), observation.workspace,
+        # The grasps the policy could take (PushGraspPolicy.BestGrasp): clear of the walls,
+        # and with single_piece_grasps, closing over one detected piece.
+        angles = RotationAngles(config)
+        allowed = WallClearMask(heightmap, angles, observation.workspace,
                                 scenario.motion.pregrasp_opening)
+        if scenario.episode.push_grasp.single_piece_grasps:
+            allowed &= SinglePieceMask(heightmap, angles, scenario.motion.pregrasp_opening)
         chosen = ChooseGrasp(network, heightmap, epsilon,
                              np.random.default_rng([seed, 4, grasp]), allowed)
         result = runner.Grasp(chosen.x, chosen.y, chosen.theta)

@@ -6,14 +6,15 @@
    boundaries (mask boundary pixels projected to the world), each pushing towards its piece's
    centre; one of those that fit in the tray (the brush lands on free floor, the sweep ends
    inside) is chosen at random, or one of all of them if none fits.
-3. Otherwise grasp at (x, y, theta) and carry the piece to the bin of the class of the mask
-   under (x, y); where no mask is under the point (the network may aim between pieces), the
-   class of the nearest heightmap cell that shows one.
+3. Otherwise grasp at (x, y, theta) and carry the piece to the bin of the class of the masks
+   the pads close over (the paper takes the mask under (x, y), but the network may aim at
+   the floor beside a piece, whose nearest mask can be another piece's); where the closing
+   region shows none, the class of the nearest heightmap cell that shows one.
 
 "Best" in step 1 is over the grasps the station can make (planning/gn/grasp_mask.py): the
 open fingers clear the tray walls, which the heightmap does not show; a grasp that failed
-on the unchanged scene is not repeated; and (``single_piece_grasps``) the pads close over one
-detected piece only. With none left, the policy pushes.
+on the unchanged scene is not repeated; and (``single_piece_grasps``) the pads close over
+exactly one detected piece. With none left, the policy pushes.
 """
 
 from typing import Protocol
@@ -24,6 +25,7 @@ from planning.actions import Action, GraspAction, PushAction
 from planning.gn.config import GraspNetworkConfig
 from planning.gn.grasp_mask import (
     BestAllowedGrasp,
+    ClassClosedOver,
     ExclusionMask,
     SinglePieceMask,
     WallClearMask,
@@ -82,7 +84,9 @@ class PushGraspPolicy:
                                              observation.last_grasp_failed, self._config):
             return self.SamplePush(pieces, observation, rng)
         point = np.array([prediction.x, prediction.y])
-        target_bin = heightmap.ClassAt(point)
+        target_bin = (ClassClosedOver(heightmap, prediction.theta, prediction.row,
+                                      prediction.column, self._motion.pregrasp_opening)
+                      or heightmap.ClassAt(point))
         if target_bin is None:
             # The heightmap shows no detection of the network's classes: fall back to the
             # class of the piece nearest the point.
@@ -95,7 +99,7 @@ class PushGraspPolicy:
     def BestGrasp(self, prediction: GraspPrediction, heightmap: Heightmap,
                   observation: Observation) -> GraspPrediction | None:
         """The network's best grasp that clears the walls, has not failed on this scene and
-        (with ``single_piece_grasps``) closes over one piece."""
+        (with ``single_piece_grasps``) closes over exactly one piece."""
         angles = RotationAngles(self._network.config)
         allowed = WallClearMask(heightmap, angles, observation.workspace,
                                 self._motion.pregrasp_opening)
