@@ -445,6 +445,20 @@ def test_baseline_needs_room_for_the_pads():
     assert policy(SceneObservation([]), np.random.default_rng(0)) is None
 
 
+def test_baseline_keeps_the_open_fingers_off_the_walls():
+    policy = HeuristicPolicy(OracleConfig(), MotionConfig())
+    # A lone piece along x, grasped closing along y: the open fingers' outer faces reach 58 mm
+    # from the tcp. At y = 0.167 they would end 1 mm from the +y wall (0.225), inside the 3 mm
+    # clearance; the pad centres alone (0.043 m out) would seem clear of it.
+    near_wall = (300, 100, 333, 107, "Cu")
+    assert RectangleCenter(*near_wall[:4])[1] == pytest.approx(0.167, abs=0.001)
+    assert isinstance(policy(SceneObservation([near_wall]), np.random.default_rng(0)),
+                      PushAction)
+    # 12 mm farther in, the fingers clear it.
+    inside = (300, 110, 333, 117, "Cu")
+    assert isinstance(policy(SceneObservation([inside]), np.random.default_rng(0)), GraspAction)
+
+
 # The policy system's optional colour image ----------------------------------------------------
 
 def test_policy_system_passes_the_rgb_image_only_when_connected():

@@ -6,8 +6,9 @@ deterministic, the network does not learn during an episode). Three masks, True 
 allowed:
 
 - WallClearMask: the open fingers' footprint (their outer faces along the closing axis, the
-  pads' length across) stays ``WALL_CLEARANCE`` inside the tray's inner walls. A finger that
-  lands on a wall top stops the descent and the closing: a collision.
+  pads' length across) stays ``oracle.WALL_CLEARANCE`` inside the tray's inner walls
+  (``oracle.FingersClearWalls``, which the oracle and the engineered baseline use too). A
+  finger that lands on a wall top stops the descent and the closing: a collision.
 - ExclusionMask: cells within ``radius`` of a failed grasp at rotations within ``angle`` of
   its direction (modulo pi: the pads are interchangeable).
 - SinglePieceMask: the region the pads close over (the opening between them, a pad's length
@@ -26,10 +27,8 @@ from planning.gn.config import GraspNetworkConfig
 from planning.gn.heightmap import Heightmap
 from planning.gn.network import GraspPrediction, PredictionFromScores
 from planning.policies.base import WorkspaceBounds
-from planning.policies.oracle import FINGER_OUTER_BEYOND_PAD, PAD_HALF_LENGTH
+from planning.policies.oracle import PAD_HALF_LENGTH, FingersClearWalls
 
-# Gap kept between the open fingers' footprint and the tray's inner walls, m.
-WALL_CLEARANCE = 0.003
 # A detection overlaps the pads' closing region when at least this many of its heightmap cells
 # lie in it (a neighbour's edge grazing the region is not counted).
 OVERLAP_CELLS = 3
@@ -47,16 +46,9 @@ def WallClearMask(heightmap: Heightmap, angles: np.ndarray, workspace: Workspace
                   opening: float) -> np.ndarray:
     """(R, S, S) bool: the fingers, open by ``opening`` across angles[k], clear the walls."""
     x, y = _CellCenters(heightmap)
-    along = opening / 2 + FINGER_OUTER_BEYOND_PAD
-    limit = workspace.half_width - WALL_CLEARANCE
-    masks = []
-    for theta in angles:
-        cos, sin = abs(np.cos(theta)), abs(np.sin(theta))
-        reach_x = along * cos + PAD_HALF_LENGTH * sin
-        reach_y = along * sin + PAD_HALF_LENGTH * cos
-        masks.append((np.abs(x - workspace.center[0]) + reach_x <= limit)
-                     & (np.abs(y - workspace.center[1]) + reach_y <= limit))
-    return np.stack(masks)
+    cells = np.stack(np.broadcast_arrays(x, y), axis=-1)
+    return np.stack([FingersClearWalls(cells, float(theta), opening, workspace)
+                     for theta in angles])
 
 
 def ExclusionMask(heightmap: Heightmap, angles: np.ndarray,

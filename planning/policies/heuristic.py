@@ -11,7 +11,7 @@ import numpy as np
 
 from planning.actions import Action, GraspAction, PushAction
 from planning.policies.base import Observation
-from planning.policies.oracle import PAD_HALF_LENGTH, PAD_THICKNESS
+from planning.policies.oracle import PAD_HALF_LENGTH, PAD_THICKNESS, FingersClearWalls
 from planning.policies.piece_geometry import (
     LocalMajorAxisAngle,
     NearestOtherDistances,
@@ -31,8 +31,6 @@ from scrapsort.scenario import MotionConfig, OracleConfig
 PAD_END_MARGIN = 0.003
 # The piece under the pads must be narrower than the opening by this much, m.
 OPENING_MARGIN = 0.008
-# Margin between a pad's centre and the tray walls, m.
-PAD_WALL_MARGIN = 0.008
 # Random pushes drawn before giving up on finding one that fits.
 RANDOM_PUSH_TRIES = 100
 
@@ -92,10 +90,7 @@ class HeuristicPolicy:
         offsets = (piece.xy[under] - center) @ closing
         if np.max(np.abs(offsets)) > opening / 2 - OPENING_MARGIN:
             return False
-        pad_centers = [center + side * (opening / 2 + PAD_THICKNESS / 2) * closing
-                       for side in (-1.0, 1.0)]
-        return all(observation.workspace.Contains(pad, margin=PAD_WALL_MARGIN)[0]
-                   for pad in pad_centers)
+        return bool(FingersClearWalls(center, theta, opening, observation.workspace))
 
     def _RandomPush(self, pieces: list[SeenPiece], observation: Observation,
                     rng: np.random.Generator) -> PushAction:

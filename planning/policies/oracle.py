@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 
 from planning.actions import Action, GraspAction, PushAction
-from planning.policies.base import Observation
+from planning.policies.base import Observation, WorkspaceBounds
 from planning.policies.piece_geometry import (
     ClusterPieces,
     LocalMajorAxisAngle,
@@ -27,11 +27,34 @@ PAD_THICKNESS = 0.006
 # How far a finger's outer face (its link, models/robotiq_2f85/robotiq_2f85.sdf) lies beyond
 # its pad's gripping face along the closing axis, m: the open fingers span opening + 2 x this.
 FINGER_OUTER_BEYOND_PAD = 0.018
+# Gap kept between the open fingers' footprint and the tray's inner walls, m. A finger that
+# lands on a wall top stops the descent and the closing: a collision.
+WALL_CLEARANCE = 0.003
 # The brush block's footprint: 30 mm along the sweep, 100 mm across, m.
 BRUSH_HALF_THICKNESS = 0.015
 BRUSH_HALF_WIDTH = 0.05
 # Candidate grasp angles tried around the preferred one, rad.
 GRASP_ANGLE_OFFSETS = np.deg2rad([0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90])
+
+
+def FingerReach(theta, opening: float) -> tuple[np.ndarray, np.ndarray]:
+    """How far the open fingers' footprint reaches from the tcp along world x and y, m.
+
+    The footprint spans the opening plus each finger's outer face (FINGER_OUTER_BEYOND_PAD)
+    along the closing axis ``theta`` (scalar or array), and a pad's length across it.
+    """
+    along = opening / 2 + FINGER_OUTER_BEYOND_PAD
+    cos, sin = np.abs(np.cos(theta)), np.abs(np.sin(theta))
+    return along * cos + PAD_HALF_LENGTH * sin, along * sin + PAD_HALF_LENGTH * cos
+
+
+def FingersClearWalls(xy, theta: float, opening: float, workspace: WorkspaceBounds):
+    """Whether fingers open by ``opening`` across ``theta`` over each point xy (..., 2) stay
+    WALL_CLEARANCE inside the tray's inner walls."""
+    reach_x, reach_y = FingerReach(theta, opening)
+    offset = np.abs(np.asarray(xy, dtype=float) - np.asarray(workspace.center, dtype=float))
+    limit = workspace.half_width - WALL_CLEARANCE
+    return (offset[..., 0] + reach_x <= limit) & (offset[..., 1] + reach_y <= limit)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,10 +187,7 @@ class OraclePolicy:
                 start, middle, end = (float(np.max(side * offsets[mask])) for mask in slices)
                 if (start + end) / 2 - middle > MAXIMUM_SECTION_CURVATURE:
                     return False
-        pad_centers = [point + side * (opening / 2 + PAD_THICKNESS / 2) * closing
-                       for side in (-1.0, 1.0)]
-        return all(observation.workspace.Contains(center, margin=0.008)[0]
-                   for center in pad_centers)
+        return bool(FingersClearWalls(point, theta, opening, observation.workspace))
 
     def _Push(self, pieces: list[SeenPiece], observation: Observation,
               rng: np.random.Generator) -> PushAction:
