@@ -292,7 +292,8 @@ class Planner(LeafSystem):
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="time_budget")
         action = self._action.Eval(context)
         if action is None:
-            return dataclasses.replace(state, mode=Mode.DONE, done_reason="nothing_seen")
+            # The policy sees no piece it can grasp or push (or none at all).
+            return dataclasses.replace(state, mode=Mode.DONE, done_reason="no_action")
         if isinstance(action, GraspAction):
             plan = PlanGrasp(action, time, state.X_WT_hold, self._geometry)
         else:

@@ -459,6 +459,31 @@ def test_baseline_keeps_the_open_fingers_off_the_walls():
     assert isinstance(policy(SceneObservation([inside]), np.random.default_rng(0)), GraspAction)
 
 
+def test_no_policy_lands_the_brush_on_a_wall_for_a_piece_in_a_corner():
+    # A 12 x 9 mm piece 1.5 cm from two walls: the open fingers cannot get beside it, and no
+    # sweep can get behind it (the brush block is 10 cm wide). Both policies do nothing rather
+    # than land the brush on a wall, which knocks it out of the pads.
+    corner = (143, 65, 153, 72, "Cu")
+    center = RectangleCenter(*corner[:4])
+    assert WORKSPACE.Contains(center, margin=0.014)[0]
+    assert not WORKSPACE.Contains(center, margin=0.016)[0]
+    observation = SceneObservation([corner])
+    learned = PushGraspPolicy(StubNetwork(0.95, center, theta=0.0), PushGraspConfig(),
+                              MotionConfig())
+    baseline = HeuristicPolicy(OracleConfig(), MotionConfig())
+    for seed in range(3):
+        assert learned(observation, np.random.default_rng(seed)) is None
+        assert baseline(observation, np.random.default_rng(seed)) is None
+    # With another piece in the open, each still acts on that one.
+    middle = (300, 236, 333, 243, "Cu")
+    both = SceneObservation([corner, middle])
+    assert baseline(both, np.random.default_rng(0)) is not None
+    push = PushGraspPolicy(StubNetwork(0.3, center, theta=0.0), PushGraspConfig(),
+                           MotionConfig())(both, np.random.default_rng(0))
+    assert isinstance(push, PushAction)
+    assert WORKSPACE.Contains(np.array([push.x, push.y]), margin=0.05)[0]
+
+
 # The policy system's optional colour image ----------------------------------------------------
 
 def test_policy_system_passes_the_rgb_image_only_when_connected():

@@ -104,4 +104,5 @@ class HeuristicPolicy:
                 push = PushFromContact(contact, float(rng.uniform(0.0, 2 * np.pi)))
                 if PushFits(push, all_xy, observation.workspace, self._motion):
                     return push
-        return PushTowardWorkspaceCenter(pieces, observation.workspace, rng)
+        return PushTowardWorkspaceCenter(pieces, observation.depth_image, observation.camera,
+                                         observation.workspace, self._motion, rng)

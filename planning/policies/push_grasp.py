@@ -5,7 +5,10 @@
    PushGraspConfig): push. Candidates are contact points sampled uniformly on the pieces'
    boundaries (mask boundary pixels projected to the world), each pushing towards its piece's
    centre; one of those that fit in the tray (the brush lands on free floor, the sweep ends
-   inside) is chosen at random, or one of all of them if none fits.
+   inside) is chosen at random. With none, a fitting push towards the tray's centre from the
+   far side of a piece; with none either (a piece in a corner, where no sweep gets behind
+   it), no action: a brush landing on a wall is knocked out of the pads, which would end the
+   episode anyway.
 3. Otherwise grasp at (x, y, theta) and carry the piece to the bin of the class of the masks
    the pads close over (the paper takes the mask under (x, y), but the network may aim at
    the floor beside a piece, whose nearest mask can be another piece's); where the closing
@@ -82,7 +85,9 @@ class PushGraspPolicy:
         prediction = self.BestGrasp(self._network.Predict(heightmap), heightmap, observation)
         if prediction is None or ChoosesPush(prediction.confidence,
                                              observation.last_grasp_failed, self._config):
-            return self.SamplePush(pieces, observation, rng)
+            push = self.SamplePush(pieces, observation, rng)
+            if push is not None or prediction is None:
+                return push  # Without a push that fits, the grasp after all.
         point = np.array([prediction.x, prediction.y])
         target_bin = (ClassClosedOver(heightmap, prediction.theta, prediction.row,
                                       prediction.column, self._motion.pregrasp_opening)
@@ -111,8 +116,10 @@ class PushGraspPolicy:
         return BestAllowedGrasp(prediction, allowed, heightmap, self._network.config)
 
     def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
-                   rng: np.random.Generator) -> PushAction:
-        """Alg. 2's SAMPLEPUSH: from a random boundary point towards its piece's centre."""
+                   rng: np.random.Generator) -> PushAction | None:
+        """Alg. 2's SAMPLEPUSH: from a random boundary point towards its piece's centre, among
+        the candidates that fit the tray; with none, a fitting push towards the tray's centre
+        (push_sampling.PushTowardWorkspaceCenter); None if there is none either."""
         contacts, centers = [], []
         for piece in pieces:
             boundary = BoundaryPoints(piece, observation.depth_image, observation.camera)
@@ -121,8 +128,6 @@ class PushGraspPolicy:
             contacts.append(boundary[far])
             centers.append(np.repeat(piece.centroid_xy[None], int(far.sum()), axis=0))
         contacts, centers = np.vstack(contacts), np.vstack(centers)
-        if len(contacts) == 0:
-            return PushTowardWorkspaceCenter(pieces, observation.workspace, rng)
         all_xy = np.vstack([piece.xy for piece in pieces])
         chosen = rng.choice(len(contacts), size=min(self._config.push_candidates,
                                                     len(contacts)), replace=False)
@@ -133,5 +138,7 @@ class PushGraspPolicy:
                                               float(np.arctan2(direction[1], direction[0]))))
         fitting = [push for push in candidates
                    if PushFits(push, all_xy, observation.workspace, self._motion)]
-        pool = fitting or candidates
-        return pool[int(rng.integers(len(pool)))]
+        if fitting:
+            return fitting[int(rng.integers(len(fitting)))]
+        return PushTowardWorkspaceCenter(pieces, observation.depth_image, observation.camera,
+                                         observation.workspace, self._motion, rng)

@@ -61,10 +61,28 @@ def PushFits(push: PushAction, all_xy: np.ndarray, workspace: WorkspaceBounds,
     return not landing.any()
 
 
-def PushTowardWorkspaceCenter(pieces: list[SeenPiece], workspace: WorkspaceBounds,
-                              rng: np.random.Generator) -> PushAction:
-    """The last resort: from a random piece's centroid towards the tray's centre."""
-    piece = pieces[int(rng.integers(len(pieces)))]
-    direction = np.array(workspace.center) - piece.centroid_xy
-    angle = float(np.arctan2(direction[1], direction[0]))
-    return PushAction(x=float(piece.centroid_xy[0]), y=float(piece.centroid_xy[1]), theta=angle)
+def PushTowardWorkspaceCenter(pieces: list[SeenPiece], depth_image: np.ndarray,
+                              camera: CameraModel, workspace: WorkspaceBounds,
+                              motion: MotionConfig,
+                              rng: np.random.Generator) -> PushAction | None:
+    """The last resort: a push that fits the tray, towards the tray's centre, from the far
+    side of a piece (pieces in random order); None if no piece has one.
+
+    A push that does not fit lands the brush on a wall or on a piece, which can knock it out
+    of the pads and end the episode. A piece in a corner, nearer both walls than the brush's
+    half width, has none: no sweep can get behind it.
+    """
+    all_xy = np.vstack([piece.xy for piece in pieces])
+    for index in rng.permutation(len(pieces)):
+        piece = pieces[index]
+        direction = np.array(workspace.center) - piece.centroid_xy
+        if np.linalg.norm(direction) < 1e-9:
+            continue
+        boundary = BoundaryPoints(piece, depth_image, camera)
+        if len(boundary) == 0:
+            continue
+        contact = boundary[int(np.argmin((boundary - piece.centroid_xy) @ direction))]
+        push = PushFromContact(contact, float(np.arctan2(direction[1], direction[0])))
+        if PushFits(push, all_xy, workspace, motion):
+            return push
+    return None
