@@ -5,10 +5,11 @@
    PushGraspConfig): push. Candidates are contact points sampled uniformly on the pieces'
    boundaries (mask boundary pixels projected to the world), each pushing towards its piece's
    centre; one of those that fit in the tray (the brush lands on free floor, the sweep ends
-   inside) is chosen at random. With none, a fitting push towards the tray's centre from the
-   far side of a piece; with none either (a piece in a corner, where no sweep gets behind
-   it), no action: a brush landing on a wall is knocked out of the pads, which would end the
-   episode anyway.
+   inside) is chosen at random; with none (a dense pile), one whose brush lands on a piece
+   but inside the tray; with none, a fitting push towards the tray's centre from the far side
+   of a piece. With none either (a piece in a corner, where no sweep gets behind it) the
+   policy grasps if it has a grasp, else does nothing: a brush landing on a wall is knocked
+   out of the pads, which would end the episode anyway.
 3. Otherwise grasp at (x, y, theta) and carry the piece to the bin of the class of the masks
    the pads close over (the paper takes the mask under (x, y), but the network may aim at
    the floor beside a piece, whose nearest mask can be another piece's); where the closing
@@ -41,6 +42,7 @@ from planning.policies.push_sampling import (
     BoundaryPoints,
     PushFits,
     PushFromContact,
+    PushInsideTray,
     PushTowardWorkspaceCenter,
 )
 from scrapsort.scenario import MotionConfig, PushGraspConfig
@@ -118,8 +120,9 @@ class PushGraspPolicy:
     def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
                    rng: np.random.Generator) -> PushAction | None:
         """Alg. 2's SAMPLEPUSH: from a random boundary point towards its piece's centre, among
-        the candidates that fit the tray; with none, a fitting push towards the tray's centre
-        (push_sampling.PushTowardWorkspaceCenter); None if there is none either."""
+        the candidates that fit the tray, else those that land inside it (on a piece); with
+        none, a fitting push towards the tray's centre (PushTowardWorkspaceCenter); None if
+        there is none either."""
         contacts, centers = [], []
         for piece in pieces:
             boundary = BoundaryPoints(piece, observation.depth_image, observation.camera)
@@ -140,5 +143,10 @@ class PushGraspPolicy:
                    if PushFits(push, all_xy, observation.workspace, self._motion)]
         if fitting:
             return fitting[int(rng.integers(len(fitting)))]
+        # In a dense pile the brush may have to land on a piece; never on a wall.
+        inside = [push for push in candidates
+                  if PushInsideTray(push, observation.workspace, self._motion)]
+        if inside:
+            return inside[int(rng.integers(len(inside)))]
         return PushTowardWorkspaceCenter(pieces, observation.depth_image, observation.camera,
                                          observation.workspace, self._motion, rng)
