@@ -57,7 +57,7 @@ from diagrams.grasp_trials import (
 from perception.datasets.coco import WriteJsonAtomically
 from planning.gn.checkpoint import LoadCheckpoint, ReadCheckpoint, SaveCheckpoint
 from planning.gn.config import CONFIGS
-from planning.gn.grasp_mask import SinglePieceMask, WallClearMask
+from planning.gn.grasp_mask import WallClearMask
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import GraspNetwork, HeightmapToInput, RotationAngles
 from planning.gn.replay import ReplayBuffer
@@ -396,13 +396,10 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
         heightmap = HeightmapFromObservation(observation, classes, config.heightmap_size,
                                              config.pixel_size)
         epsilon = Epsilon(training, grasp)
-        # The grasps the policy could take (PushGraspPolicy.BestGrasp): clear of the walls,
-        # and with single_piece_grasps, closing over one detected piece.
-        angles = RotationAngles(config)
-        allowed = WallClearMask(heightmap, angles, observation.workspace,
+        # Grasps whose fingers clear the walls, as the policy's. The policy's single-piece
+        # mask is not applied: grasps beside and between pieces teach the network what fails.
+        allowed = WallClearMask(heightmap, RotationAngles(config), observation.workspace,
                                 scenario.motion.pregrasp_opening)
-        if scenario.episode.push_grasp.single_piece_grasps:
-            allowed &= SinglePieceMask(heightmap, angles, scenario.motion.pregrasp_opening)
         chosen = ChooseGrasp(network, heightmap, epsilon,
                              np.random.default_rng([seed, 4, grasp]), allowed)
         result = runner.Grasp(chosen.x, chosen.y, chosen.theta)
