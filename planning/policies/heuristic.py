@@ -23,6 +23,7 @@ from planning.policies.push_sampling import (
     BoundaryPoints,
     PushFits,
     PushFromContact,
+    PushInsideTray,
     PushTowardWorkspaceCenter,
 )
 from scrapsort.scenario import MotionConfig, OracleConfig
@@ -93,16 +94,23 @@ class HeuristicPolicy:
         return bool(FingersClearWalls(center, theta, opening, observation.workspace))
 
     def _RandomPush(self, pieces: list[SeenPiece], observation: Observation,
-                    rng: np.random.Generator) -> PushAction:
-        """A push from a uniform boundary point in a uniform direction that fits the tray."""
+                    rng: np.random.Generator) -> PushAction | None:
+        """A push from a uniform boundary point in a uniform direction that fits the tray;
+        else the first one drawn whose brush lands inside the tray (on a piece, in a dense
+        pile), never on a wall; else a fitting push towards the tray's centre, or None."""
         boundary = np.vstack([BoundaryPoints(piece, observation.depth_image, observation.camera)
                               for piece in pieces])
         all_xy = np.vstack([piece.xy for piece in pieces])
+        inside = None
         if len(boundary):
             for _ in range(RANDOM_PUSH_TRIES):
                 contact = boundary[int(rng.integers(len(boundary)))]
                 push = PushFromContact(contact, float(rng.uniform(0.0, 2 * np.pi)))
                 if PushFits(push, all_xy, observation.workspace, self._motion):
                     return push
+                if inside is None and PushInsideTray(push, observation.workspace, self._motion):
+                    inside = push
+        if inside is not None:
+            return inside
         return PushTowardWorkspaceCenter(pieces, observation.depth_image, observation.camera,
                                          observation.workspace, self._motion, rng)
