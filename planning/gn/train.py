@@ -364,12 +364,12 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
     runner = GraspTrialRunner(scenario, training.trials, seed=seed, cache_dir=cache_dir)
     torch.manual_seed(seed)
     network = GraspNetwork(CONFIGS[config_name], classes)
-    if init is not None:
-        network, _ = LoadCheckpoint(init, classes, config_name)
     buffer = ReplayBuffer(training.replay_capacity)
     rows, start, best, payload = [], 0, -1.0, None
     if (out / "last.pt").is_file():
         network, payload = LoadCheckpoint(out / "last.pt", classes, config_name)
+    elif init is not None:  # A new fine-tuning run; a resumed one has its own weights.
+        network, _ = LoadCheckpoint(init, classes, config_name)
     optimizer = torch.optim.AdamW(network.parameters(), lr=training.learning_rate,
                                   weight_decay=training.weight_decay)
     if payload is not None:

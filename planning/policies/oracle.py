@@ -37,21 +37,17 @@ BRUSH_HALF_WIDTH = 0.05
 GRASP_ANGLE_OFFSETS = np.deg2rad([0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90])
 
 
-def FingerReach(theta, opening: float) -> tuple[np.ndarray, np.ndarray]:
-    """How far the open fingers' footprint reaches from the tcp along world x and y, m.
-
-    The footprint spans the opening plus each finger's outer face (FINGER_OUTER_BEYOND_PAD)
-    along the closing axis ``theta`` (scalar or array), and a pad's length across it.
-    """
-    along = opening / 2 + FINGER_OUTER_BEYOND_PAD
-    cos, sin = np.abs(np.cos(theta)), np.abs(np.sin(theta))
-    return along * cos + PAD_HALF_LENGTH * sin, along * sin + PAD_HALF_LENGTH * cos
-
-
 def FingersClearWalls(xy, theta: float, opening: float, workspace: WorkspaceBounds):
     """Whether fingers open by ``opening`` across ``theta`` over each point xy (..., 2) stay
-    WALL_CLEARANCE inside the tray's inner walls."""
-    reach_x, reach_y = FingerReach(theta, opening)
+    WALL_CLEARANCE inside the tray's inner walls.
+
+    The fingers' footprint spans the opening plus each finger's outer face
+    (FINGER_OUTER_BEYOND_PAD) along the closing axis, and a pad's length across it.
+    """
+    along = opening / 2 + FINGER_OUTER_BEYOND_PAD
+    cos, sin = abs(np.cos(theta)), abs(np.sin(theta))
+    reach_x = along * cos + PAD_HALF_LENGTH * sin
+    reach_y = along * sin + PAD_HALF_LENGTH * cos
     offset = np.abs(np.asarray(xy, dtype=float) - np.asarray(workspace.center, dtype=float))
     limit = workspace.half_width - WALL_CLEARANCE
     return (offset[..., 0] + reach_x <= limit) & (offset[..., 1] + reach_y <= limit)
