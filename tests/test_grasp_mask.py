@@ -16,7 +16,12 @@ from gn_scenes import (
 )
 
 from planning.actions import GraspAction, PushAction
-from planning.gn.grasp_mask import ExclusionMask, SinglePieceMask, WallClearMask
+from planning.gn.grasp_mask import (
+    ClosingRegionKernel,
+    ExclusionMask,
+    SinglePieceMask,
+    WallClearMask,
+)
 from planning.gn.heightmap import HeightmapFromObservation
 from planning.policies.push_grasp import PushGraspPolicy
 from scrapsort.scenario import MotionConfig, PushGraspConfig
@@ -118,3 +123,26 @@ def test_single_piece_mask_refuses_closing_over_two_pieces_or_none():
     assert isinstance(PushGraspPolicy(StubNetwork(0.95, between, theta=np.pi / 2), free,
                                       MotionConfig())(SceneObservation(pair),
                                                       np.random.default_rng(0)), GraspAction)
+
+
+def test_single_piece_mask_wants_the_piece_on_the_closing_axis():
+    # The Cu piece (40 x 9 mm along world x) and pads closing along x: centred on it, the
+    # pads' middles meet on the piece; 12 mm to its side, only the pads' ends reach its edge.
+    heightmap = HeightmapFromObservation(SceneObservation([CU_PIECE]), CLASSES, size=224,
+                                         pixel_size=0.002)
+    allowed = SinglePieceMask(heightmap, np.array([0.0]), opening=0.08)
+    center = RectangleCenter(*CU_PIECE[:4])
+
+    def Allowed(xy):
+        row, column = np.round(heightmap.WorldToPixels([xy])[0]).astype(int)
+        return bool(allowed[0, row, column])
+
+    assert Allowed(center)
+    for side in (1.0, -1.0):
+        beside = center + np.array([0.0, side * 0.012])
+        region = ClosingRegionKernel(0.0, 0.08, 0.002)
+        half = region.shape[0] // 2
+        row, column = np.round(heightmap.WorldToPixels([beside])[0]).astype(int)
+        window = heightmap.instances[row - half:row + half + 1, column - half:column + half + 1]
+        assert (window[region > 0] >= 0).sum() >= 3  # The piece's edge is in the region...
+        assert not Allowed(beside)  # ...but off the closing axis.

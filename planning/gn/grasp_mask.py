@@ -32,6 +32,9 @@ from planning.policies.oracle import PAD_HALF_LENGTH, FingersClearWalls
 # A detection overlaps the pads' closing region when at least this many of its heightmap cells
 # lie in it (a neighbour's edge grazing the region is not counted).
 OVERLAP_CELLS = 3
+# The strip on each side of the closing axis, m, where the pads' middles meet: the piece a
+# grasp closes over must reach into it (a third of the pads' half length).
+CENTRAL_HALF_WIDTH = 0.004
 
 
 def _CellCenters(heightmap: Heightmap) -> tuple[np.ndarray, np.ndarray]:
@@ -65,24 +68,32 @@ def ExclusionMask(heightmap: Heightmap, angles: np.ndarray,
     return allowed
 
 
-def ClosingRegionKernel(theta: float, opening: float, pixel_size: float) -> np.ndarray:
-    """(K, K) float32, 1 on the cells between pads open by ``opening`` across ``theta``."""
+def ClosingRegionKernel(theta: float, opening: float, pixel_size: float,
+                        half_width: float = PAD_HALF_LENGTH) -> np.ndarray:
+    """(K, K) float32, 1 on the cells between pads open by ``opening`` across ``theta``,
+    within ``half_width`` of the closing axis (the pads' half length: the whole region)."""
     half = int(np.ceil(np.hypot(opening / 2, PAD_HALF_LENGTH) / pixel_size))
     offsets = np.arange(-half, half + 1) * pixel_size
     dx, dy = offsets[None, :], offsets[:, None]  # Columns along x, rows along y.
     along = np.abs(dx * np.cos(theta) + dy * np.sin(theta))
     across = np.abs(-dx * np.sin(theta) + dy * np.cos(theta))
-    return ((along <= opening / 2) & (across <= PAD_HALF_LENGTH)).astype(np.float32)
+    return ((along <= opening / 2) & (across <= half_width)).astype(np.float32)
 
 
 def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
     """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over exactly one
-    detection (counting those with at least OVERLAP_CELLS cells in the region)."""
+    detection (counting those with at least OVERLAP_CELLS cells in the region), and that one
+    reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it), where the
+    pads' middles meet. A piece that only reaches into the region's side is caught by the
+    pads' ends and squeezed out of them."""
     size = heightmap.size
     kernels = [ClosingRegionKernel(float(theta), opening, heightmap.pixel_size)
                for theta in angles]
+    central_kernels = [ClosingRegionKernel(float(theta), opening, heightmap.pixel_size,
+                                           CENTRAL_HALF_WIDTH) for theta in angles]
     half = kernels[0].shape[0] // 2
     counts = np.zeros((len(angles), size, size), np.int32)
+    central = np.zeros((len(angles), size, size), bool)
     for index in np.unique(heightmap.instances):
         if index < 0:
             continue
@@ -91,10 +102,13 @@ def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) ->
         r0, r1 = max(rows.min() - half, 0), min(rows.max() + half + 1, size)
         c0, c1 = max(columns.min() - half, 0), min(columns.max() + half + 1, size)
         piece = (heightmap.instances[r0:r1, c0:c1] == index).astype(np.float32)
-        for rotation, kernel in enumerate(kernels):
+        for rotation, (kernel, central_kernel) in enumerate(zip(kernels, central_kernels,
+                                                                strict=True)):
             cells = cv2.filter2D(piece, -1, kernel, borderType=cv2.BORDER_CONSTANT)
             counts[rotation, r0:r1, c0:c1] += cells >= OVERLAP_CELLS - 0.5
-    return counts == 1
+            cells = cv2.filter2D(piece, -1, central_kernel, borderType=cv2.BORDER_CONSTANT)
+            central[rotation, r0:r1, c0:c1] |= cells >= 0.5
+    return (counts == 1) & central
 
 
 def ClassClosedOver(heightmap: Heightmap, theta: float, row: int, column: int,
