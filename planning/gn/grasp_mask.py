@@ -12,8 +12,10 @@ allowed:
 - ExclusionMask: cells within ``radius`` of a failed grasp at rotations within ``angle`` of
   its direction (modulo pi: the pads are interchangeable).
 - SinglePieceMask: the region the pads close over (the opening between them, a pad's length
-  across) overlaps exactly one detected piece. Closing on two pieces lifts both, and a
-  multi-pick of mixed classes puts one of them into the wrong bin; closing on none is a miss.
+  across) overlaps exactly one detected piece, and that piece reaches the closing axis.
+  Closing on two pieces lifts both, and a multi-pick of mixed classes puts one of them into
+  the wrong bin; closing on none is a miss; a piece only in the region's side is pinched by
+  the pads' ends.
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
