@@ -230,7 +230,11 @@ def test_killing_the_server_mid_save_loses_and_corrupts_nothing(tmp_path):
 
     thread = threading.Thread(target=Hammer)
     thread.start()
-    time.sleep(2.0)
+    # Kill once a few saves are through (however loaded the machine), mid-way into the next.
+    deadline = time.monotonic() + 120.0
+    while len(acknowledged) < 3 and thread.is_alive() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.05)
     process.send_signal(signal.SIGKILL)
     process.wait()
     thread.join()
