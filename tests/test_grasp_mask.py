@@ -138,10 +138,10 @@ def test_single_piece_mask_wants_the_piece_on_the_closing_axis():
         return bool(allowed[0, row, column])
 
     assert Allowed(center)
+    region = ClosingRegionKernel(0.0, 0.08, 0.002)
+    half = region.shape[0] // 2
     for side in (1.0, -1.0):
         beside = center + np.array([0.0, side * 0.012])
-        region = ClosingRegionKernel(0.0, 0.08, 0.002)
-        half = region.shape[0] // 2
         row, column = np.round(heightmap.WorldToPixels([beside])[0]).astype(int)
         window = heightmap.instances[row - half:row + half + 1, column - half:column + half + 1]
         assert (window[region > 0] >= 0).sum() >= 3  # The piece's edge is in the region...
