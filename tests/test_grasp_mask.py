@@ -146,3 +146,10 @@ def test_single_piece_mask_wants_the_piece_on_the_closing_axis():
         window = heightmap.instances[row - half:row + half + 1, column - half:column + half + 1]
         assert (window[region > 0] >= 0).sum() >= 3  # The piece's edge is in the region...
         assert not Allowed(beside)  # ...but off the closing axis.
+        # A neighbour's single cell on the axis (too few cells to count as a piece under the
+        # pads) does not bring the counted piece onto the axis.
+        instances = heightmap.instances.copy()
+        instances[row, column] = instances.max() + 1
+        stray = SinglePieceMask(dataclasses.replace(heightmap, instances=instances),
+                                np.array([0.0]), opening=0.08)
+        assert not stray[0, row, column]

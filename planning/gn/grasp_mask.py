@@ -107,9 +107,12 @@ def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) ->
         for rotation, (kernel, central_kernel) in enumerate(zip(kernels, central_kernels,
                                                                 strict=True)):
             cells = cv2.filter2D(piece, -1, kernel, borderType=cv2.BORDER_CONSTANT)
-            counts[rotation, r0:r1, c0:c1] += cells >= OVERLAP_CELLS - 0.5
+            counted = cells >= OVERLAP_CELLS - 0.5
+            counts[rotation, r0:r1, c0:c1] += counted
+            # Only a counted piece's cells on the axis count: a neighbour's stray cell there
+            # does not put the counted piece between the pads' middles.
             cells = cv2.filter2D(piece, -1, central_kernel, borderType=cv2.BORDER_CONSTANT)
-            central[rotation, r0:r1, c0:c1] |= cells >= 0.5
+            central[rotation, r0:r1, c0:c1] |= counted & (cells >= 0.5)
     return (counts == 1) & central
 
 
