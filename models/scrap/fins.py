@@ -7,9 +7,12 @@ import numpy as np
 from models.scrap.plates import BuildPlateSolid, PlateDeformation, PlateOffsets, PlateSolid
 from models.scrap.tube import EvaluateTubeSections, TubeDesign
 
-# A fin "sticks out" of the tube wall or lies "under" the tube, flat and partly hidden.
+# A fin "sticks out" of the tube wall, or is crushed and "wrap"ped part way around the tube
+# (the paper's "copper pieces that are partially wrapped in aluminum", its Fig. 2b).
 FIN_RADIAL = "radial"
-FIN_UNDER = "under"
+FIN_WRAP = "wrap"
+# Gap between a wrap's inner face and the tube wall, beyond the wall's dents [m].
+WRAP_GAP = 0.0002
 # A fin is at most this fraction of the tube length high, so short pieces stay fittable.
 MAX_FIN_HEIGHT_FRACTION = 0.5
 # Clump deformation amplitudes are given for a clump of this size and scale with the clump [m].
@@ -20,22 +23,22 @@ REFERENCE_CLUMP_SIZE = 0.045
 class FinDesign:
     """A fin fragment attached to a tube, in length-independent parameters."""
 
-    # FIN_RADIAL (sticking out of the wall) or FIN_UNDER (flat under the tube).
+    # FIN_RADIAL (sticking out of the wall) or FIN_WRAP (wrapped around the tube).
     mode: str
     # Centre of the fin along the tube, as normalised arc length.
     center: float
     # Width of the fin along the tube, as a fraction of the tube length.
     width_fraction: float
-    # Extent of the plate away from its root (radial) or across the tube (under) [m]; capped at
-    # MAX_FIN_HEIGHT_FRACTION of the tube length.
+    # Radial: extent of the plate away from its root [m]; capped at MAX_FIN_HEIGHT_FRACTION of
+    # the tube length. Wrap: the length over which its deformation (fold) is scaled [m].
     height: float
     # Radial: direction of the fin about the tangent, from the section's major axis [rad].
-    # Under: the plate extends towards +major axis if cos(angle) >= 0, else towards -major axis.
+    # Wrap: where the wrap starts around the tube, from the section's major axis [rad].
     around_angle: float
     # Radial: lean of the plate away from the radial direction [rad].
     lean: float
-    # Under: fraction of the plate's height that lies on the far side of the tube's centre.
-    under_fraction: float
+    # Wrap: angle the wrap covers around the tube [rad]; the ragged edge shortens it per column.
+    wrap_angle: float
     # Plate thickness [m].
     thickness: float
     # Out-of-plane deformation.
@@ -108,17 +111,24 @@ def BuildFin(
             + offsets[:, :, None] * plate_normal
         )
         across = reach
-    elif fin.mode == FIN_UNDER:
-        side = 1.0 if np.cos(fin.around_angle) >= 0.0 else -1.0
-        across = reach - fin.under_fraction * height
-        # Deform only the part that sticks out from under the tube, bending away from it.
-        clearance = np.clip((np.abs(across) - major_radii[:, :, 0]) / height, 0.0, 1.0)
-        mid_surface = (
-            centers
-            - (minor_radii + 0.5 * fin.thickness - embed) * minor_axes
-            + (side * across)[:, :, None] * major_axes
-            - (np.abs(offsets) * clearance)[:, :, None] * minor_axes
+    elif fin.mode == FIN_WRAP:
+        # Rows run around the tube; the sheet sits loosely on the wall, crumpled outwards only.
+        edge = np.asarray(fin.deformation.edge_profile)[:, None]
+        around = fin.wrap_angle * edge * normalised_r
+        angles = fin.around_angle + around
+        cos_angle, sin_angle = np.cos(angles)[:, :, None], np.sin(angles)[:, :, None]
+        outward = cos_angle * major_axes + sin_angle * minor_axes
+        wall_radius = (
+            major_radii[:, :, 0]
+            * minor_radii[:, :, 0]
+            / np.sqrt(
+                (minor_radii[:, :, 0] * cos_angle[:, :, 0]) ** 2
+                + (major_radii[:, :, 0] * sin_angle[:, :, 0]) ** 2
+            )
         )
+        loose = tube.dent_amplitude + WRAP_GAP + np.abs(offsets)
+        mid_surface = centers + (wall_radius + 0.5 * fin.thickness + loose)[:, :, None] * outward
+        across = wall_radius * around
     else:
         raise ValueError(f"unknown fin mode {fin.mode!r}")
     plate_coordinates = np.stack(np.broadcast_arrays(arc_lengths[:, None], across), axis=2)

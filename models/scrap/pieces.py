@@ -11,7 +11,7 @@ import numpy as np
 
 from models.scrap.fins import (
     FIN_RADIAL,
-    FIN_UNDER,
+    FIN_WRAP,
     BuildClumpPlate,
     BuildFin,
     ClumpPlateDesign,
@@ -40,6 +40,11 @@ TUBE_RINGS = 15
 TUBE_AROUND = 16
 FIN_COLUMNS = 6
 FIN_ROWS = 5
+# Grid rows of a wrap around the tube: enough that its outer face stays off the tube wall.
+WRAP_ROWS = 9
+# Fraction of CuAl pieces whose first fin is wrapped around the tube (at most one wrap, so
+# wraps never overlap); the other fins stick out.
+WRAPPED_FRACTION = 0.7
 CLUMP_COLUMNS = 6
 CLUMP_ROWS = 6
 # Points fed to one tube-segment hull (hull vertices stay below 100).
@@ -168,24 +173,29 @@ def SampleLaminationStack(rng: np.random.Generator) -> TubeDesign:
         flatten=flatten, dent_amplitude=(0.00001, 0.00004), cut_slope=0.2)
 
 
-def SampleFin(rng: np.random.Generator) -> FinDesign:
-    """A fin fragment: sticking out of the tube (60 %) or flat under it (40 %)."""
+def SampleFin(rng: np.random.Generator, wrap: bool) -> FinDesign:
+    """A fin fragment: crushed part way around the tube (``wrap``), or sticking out of it.
+
+    A wrap covers 230-340 degrees of the tube, so some of it shows from above however the
+    piece comes to rest, as on the paper's pieces (its Fig. 2b); its free end may peel off a
+    little (a small fold).
+    """
     return FinDesign(
-        mode=FIN_RADIAL if rng.uniform() < 0.6 else FIN_UNDER,
+        mode=FIN_WRAP if wrap else FIN_RADIAL,
         center=float(rng.uniform(0.15, 0.85)),
-        width_fraction=float(rng.uniform(0.15, 0.45)),
+        width_fraction=float(rng.uniform(0.2, 0.5) if wrap else rng.uniform(0.15, 0.45)),
         height=float(rng.uniform(0.006, 0.018)),
         around_angle=float(rng.uniform(0.0, 2.0 * math.pi)),
         lean=float(rng.uniform(-0.5, 0.5)),
-        under_fraction=float(rng.uniform(0.2, 0.7)),
+        wrap_angle=float(rng.uniform(math.radians(270), math.radians(340))),
         thickness=FIN_THICKNESS,
         deformation=SamplePlateDeformation(
             rng,
             FIN_COLUMNS,
             wave_amplitude_max=0.001,
-            fold_slope_max=0.6,
+            fold_slope_max=0.1 if wrap else 0.6,
             crumple_amplitude_max=0.0006,
-            ragged_edge=0.35,
+            ragged_edge=0.15 if wrap else 0.35,
         ),
     )
 
@@ -232,7 +242,10 @@ def SamplePieceDesign(piece_class: str, rng: np.random.Generator) -> PieceDesign
         return PieceDesign(piece_class, SampleCopperTube(rng), COPPER, (), ())
     if piece_class == PieceClasses.CU_AL:
         tube = SampleCopperTube(rng)
-        fins = tuple(SampleFin(rng) for _ in range(int(rng.integers(1, 4))))
+        wrapped = rng.uniform() < WRAPPED_FRACTION
+        fins = tuple(
+            SampleFin(rng, wrap=wrapped and index == 0) for index in range(int(rng.integers(1, 4)))
+        )
         return PieceDesign(piece_class, tube, COPPER, fins, ())
     if piece_class == PieceClasses.AL:
         return PieceDesign(piece_class, None, ALUMINIUM, (), SampleClumpPlates(rng))
@@ -262,7 +275,8 @@ def BuildPieceParts(design: PieceDesign, scale: float) -> list[MaterialPart]:
         hull_point_sets = TubeHullPointSets(geometry.outer_grid, segments, MAX_TUBE_HULL_POINTS)
         parts.append(MaterialPart(design.tube_material, geometry.mesh, tuple(hull_point_sets)))
         for fin in design.fins:
-            aluminium_solids.append(BuildFin(fin, tube, scale, FIN_COLUMNS, FIN_ROWS))
+            rows = WRAP_ROWS if fin.mode == FIN_WRAP else FIN_ROWS
+            aluminium_solids.append(BuildFin(fin, tube, scale, FIN_COLUMNS, rows))
     for plate in design.clump_plates:
         aluminium_solids.append(BuildClumpPlate(plate, scale, CLUMP_COLUMNS, CLUMP_ROWS))
     if aluminium_solids:
