@@ -3,8 +3,9 @@
 The run folder holds ``training.json`` (arguments and status), ``last.pt`` (weights,
 optimizer and curve after the latest epoch: a killed run resumes from it), ``best.pt`` (the
 epoch with the best validation score, for inference), ``curve.csv`` and ``curve.png``.
-Augmentation: quarter turns and flips of the top-down view, brightness, contrast and
-saturation jitter. Schedule: AdamW, linear warm-up, cosine decay to zero at the last epoch.
+Augmentation: quarter turns and flips of the top-down view, brightness, contrast,
+saturation and per-channel gain (colour cast) jitter. Schedule: AdamW, linear warm-up,
+cosine decay to zero at the last epoch.
 Validation each epoch on the dataset's test split: per-class precision and recall (mask IoU
 >= 0.5) and COCO mask mAP.
 """
@@ -35,6 +36,9 @@ TRAINING_FILE = "training.json"
 CURVE_FIELDS = ("epoch", "iterations", "learning_rate", "loss", "loss_classifier",
                 "loss_box_reg", "loss_mask", "loss_objectness", "loss_rpn_box_reg",
                 "wall_seconds", "validation_score", "mask_map")
+# Colour jitter of the augmentation: brightness factor, and gain of each colour channel.
+BRIGHTNESS_RANGE = (0.6, 1.25)
+CHANNEL_GAIN_RANGE = (0.85, 1.15)
 # Largest gradient norm; a few from-scratch steps otherwise blow up.
 GRADIENT_CLIP = 10.0
 
@@ -71,11 +75,14 @@ def Augment(sample: Sample, rng: np.random.Generator,
     image, masks = torch.rot90(image, turns, (1, 2)), torch.rot90(masks, turns, (1, 2))
     if rng.random() < 0.5:
         image, masks = image.flip(2), masks.flip(2)
-    brightness, contrast, saturation = rng.uniform(0.75, 1.25, size=3)
+    brightness = rng.uniform(*BRIGHTNESS_RANGE)
+    contrast, saturation = rng.uniform(0.75, 1.25, size=2)
+    # Per-channel gains: the colour cast of other lights and white balance.
+    gains = torch.as_tensor(rng.uniform(*CHANNEL_GAIN_RANGE, size=3), dtype=image.dtype)
     gray = image.mean(dim=0, keepdim=True)
     image = gray + (image - gray) * saturation
     image = (image - image.mean()) * contrast + image.mean()
-    image = (image * brightness).clamp(0.0, 1.0)
+    image = (image * brightness * gains[:, None, None]).clamp(0.0, 1.0)
     return _Target(image, masks, sample.labels)
 
 
