@@ -12,7 +12,9 @@ from scrapsort.cli import main
 from scrapsort.scenario import LoadScenario
 
 # Pieces spread apart, so that every piece is its own component and its aluminium is in view.
-SPARSE = ("{dataset: {pieces_per_image: [3, 4], test_fraction: 0.3, settle_time: 0.6, "
+# (With 3-4 pieces an image, three pieces of one test image touched and were merged into one
+# component; merges are what the benchmark measures, not what this test is about.)
+SPARSE = ("{dataset: {pieces_per_image: [2, 3], test_fraction: 0.3, settle_time: 0.6, "
           "spreads: {sparse: 1.0}}}")
 
 

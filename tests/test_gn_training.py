@@ -79,10 +79,11 @@ def test_floating_gripper_lifts_a_flat_piece_and_misses_an_empty_spot(one_piece_
 
 
 def test_two_pieces_of_mixed_classes_lifted_at_once_earn_minus_one(cache):
-    # A Cu and a CuAl piece side by side, 26 mm apart; the pads close across both.
+    # A Cu and a CuAl piece side by side, 32 mm apart; the pads close across both. (Both are
+    # lifted with the pieces 30-34 mm apart; at some closer spacings the pads squeeze one out.)
     scenario = LoadScenario(name_or_file="small", overrides=(
         "{num_pieces: 2, random_seed: 3, pile: {kind: placed, "
-        "placements: [[0.45, -0.013, 0], [0.45, 0.013, 0]]}}"))
+        "placements: [[0.45, -0.016, 0], [0.45, 0.016, 0]]}}"))
     runner = GraspTrialRunner(scenario, seed=0, cache_dir=cache)
     assert sorted(runner.piece_classes.values()) == ["Cu", "CuAl"]
     result = runner.Grasp(0.45, 0.0, np.pi / 2)

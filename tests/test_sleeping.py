@@ -55,8 +55,10 @@ def settled_station(tmp_path_factory):
     sleeper = MakePieceSleeper(setup.plant, setup.station.GetSubsystemByName("scene_graph"),
                                [piece.body_index for piece in setup.tracked_pieces],
                                scenario.sleep)
-    # The planner waits for the drop to settle before it moves the arm: all pieces rest.
-    while context.get_time() < 0.8:
+    # The planner waits for the drop to settle before it moves the arm (pile.settle_time): all
+    # pieces rest by then, and a piece that came to rest last has had still_time to fall asleep.
+    # (A CuAl piece with a fin wrapped around its tube rolls until about 0.9 s here.)
+    while context.get_time() < scenario.pile.settle_time + scenario.sleep.still_time:
         simulator.AdvanceTo(context.get_time() + scenario.sleep.check_interval)
         sleeper.Update(context)
     return setup, simulator, context, sleeper
