@@ -65,6 +65,14 @@ class ClumpPlateDesign:
     deformation: PlateDeformation
 
 
+def _WallRadius(major_radii, minor_radii, cos_angle, sin_angle) -> np.ndarray:
+    """Distance from a section's centre to its elliptic wall, toward angle (cos, sin) from the
+    major axis [m]."""
+    return major_radii * minor_radii / np.sqrt(
+        (minor_radii * cos_angle) ** 2 + (major_radii * sin_angle) ** 2
+    )
+
+
 def _Normalize(vectors: np.ndarray) -> np.ndarray:
     return vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
 
@@ -88,7 +96,8 @@ def BuildFin(
     normalised_s = np.linspace(0.0, 1.0, columns)[:, None] * np.ones((1, rows))
     normalised_r = np.ones((columns, 1)) * np.linspace(0.0, 1.0, rows)[None, :]
     height = min(fin.height, MAX_FIN_HEIGHT_FRACTION * tube_length)
-    reach = height * np.asarray(fin.deformation.edge_profile)[:, None] * normalised_r
+    edge = np.asarray(fin.deformation.edge_profile)[:, None]
+    reach = height * edge * normalised_r
     offsets = PlateOffsets(fin.deformation, normalised_s, normalised_r, height)
     centers = sections.centers[:, None, :]
     tangents = sections.tangents[:, None, :]
@@ -97,11 +106,7 @@ def BuildFin(
     if fin.mode == FIN_RADIAL:
         cos_angle, sin_angle = np.cos(fin.around_angle), np.sin(fin.around_angle)
         outward = cos_angle * major_axes + sin_angle * minor_axes
-        root_radius = (
-            major_radii
-            * minor_radii
-            / np.sqrt((minor_radii * cos_angle) ** 2 + (major_radii * sin_angle) ** 2)
-        )
+        root_radius = _WallRadius(major_radii, minor_radii, cos_angle, sin_angle)
         leaning = np.cos(fin.lean) * outward + np.sin(fin.lean) * np.cross(tangents, outward)
         plate_normal = _Normalize(np.cross(tangents, leaning))
         mid_surface = (
@@ -113,19 +118,11 @@ def BuildFin(
         across = reach
     elif fin.mode == FIN_WRAP:
         # Rows run around the tube; the sheet sits loosely on the wall, crumpled outwards only.
-        edge = np.asarray(fin.deformation.edge_profile)[:, None]
         around = fin.wrap_angle * edge * normalised_r
         angles = fin.around_angle + around
-        cos_angle, sin_angle = np.cos(angles)[:, :, None], np.sin(angles)[:, :, None]
-        outward = cos_angle * major_axes + sin_angle * minor_axes
-        wall_radius = (
-            major_radii[:, :, 0]
-            * minor_radii[:, :, 0]
-            / np.sqrt(
-                (minor_radii[:, :, 0] * cos_angle[:, :, 0]) ** 2
-                + (major_radii[:, :, 0] * sin_angle[:, :, 0]) ** 2
-            )
-        )
+        cos_angle, sin_angle = np.cos(angles), np.sin(angles)
+        outward = cos_angle[:, :, None] * major_axes + sin_angle[:, :, None] * minor_axes
+        wall_radius = _WallRadius(major_radii[:, :, 0], minor_radii[:, :, 0], cos_angle, sin_angle)
         loose = tube.dent_amplitude + WRAP_GAP + np.abs(offsets)
         mid_surface = centers + (wall_radius + 0.5 * fin.thickness + loose)[:, :, None] * outward
         across = wall_radius * around
