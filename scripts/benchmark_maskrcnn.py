@@ -29,7 +29,7 @@ from perception.datasets.generate import GenerateDataset
 from perception.evaluation.run import PRECISION_RECALL_NOTE, MarkdownTable, RunEvaluation
 from perception.maskrcnn.config import CONFIGS
 from perception.maskrcnn.model import BuildMaskRcnn
-from perception.maskrcnn.predictor import MaskRcnnPredictor
+from perception.maskrcnn.predictor import ForInference, MaskRcnnPredictor
 from perception.maskrcnn.train import TrainMaskRcnn
 from scrapsort.scenario import LoadScenario
 
@@ -102,8 +102,8 @@ def main() -> int:
                   LoadCocoSplit(_Dataset(root, "cu-cual"), "test").images[:10]]
         default = MaskRcnnPredictor.Load(runs / "maskrcnn-cu-cual" / "best.pt")
         torch.manual_seed(0)
-        paper = MaskRcnnPredictor(BuildMaskRcnn(CONFIGS["paper"], 2), CONFIGS["paper"],
-                                  ["Cu", "CuAl"])
+        paper = MaskRcnnPredictor(ForInference(BuildMaskRcnn(CONFIGS["paper"], 2)),
+                                  CONFIGS["paper"], ["Cu", "CuAl"])
         speed = {"default (trained)": _Speed(default, frames),
                  "paper (untrained weights)": _Speed(paper, frames)}
         results["fps_2_threads"] = speed

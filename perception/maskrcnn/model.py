@@ -56,7 +56,9 @@ def BuildMaskRcnn(config: MaskRcnnConfig, num_classes: int) -> MaskRCNN:
         box_predictor=FastRCNNPredictor(config.box_representation, num_classes + 1),
         box_batch_size_per_image=config.box_batch_size_per_image,
         box_detections_per_img=config.detections_per_image,
-        box_score_thresh=min(0.05, config.score_threshold),
+        # Only detections at or above the score threshold are used, so the rest are dropped
+        # before the mask head, not after it.
+        box_score_thresh=config.score_threshold,
         mask_roi_pool=mask_pool,
         mask_head=MaskRCNNHeads(channels, list(config.mask_layers), 1),
         mask_predictor=MaskRCNNPredictor(config.mask_layers[-1], config.mask_layers[-1],

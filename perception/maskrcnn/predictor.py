@@ -18,6 +18,12 @@ def ShippedCheckpoint() -> pathlib.Path:
     return SHIPPED_CHECKPOINT
 
 
+def ForInference(model: torch.nn.Module) -> torch.nn.Module:
+    """``model`` in eval mode with channels-last weights, which run oneDNN's faster CPU
+    convolutions (the outputs are the same). Not for a model that is still training."""
+    return model.eval().to(memory_format=torch.channels_last)
+
+
 class MaskRcnnPredictor:
     """Runs a trained network on (H, W, 3) uint8 RGB frames."""
 
@@ -30,7 +36,7 @@ class MaskRcnnPredictor:
     def Load(cls, path: pathlib.Path, expected_classes: tuple[str, ...] | None = None,
              expected_config: str | None = None) -> "MaskRcnnPredictor":
         model, config, classes, _ = LoadCheckpoint(path, expected_classes, expected_config)
-        return cls(model, config, classes)
+        return cls(ForInference(model), config, classes)
 
     @torch.inference_mode()
     def Predict(self, rgb: np.ndarray) -> list[Detection]:
