@@ -213,6 +213,17 @@ def test_cache_is_reused(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
     assert GenerateScrapPieces(ScrapConfig(), 3, 2) == first
 
 
+def test_edited_generator_does_not_reuse_the_cache(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    first = _Generate(tmp_path, ScrapConfig(), 2, 2)
+    # What an edit to any of the generator's source files does to the digest.
+    monkeypatch.setattr(scrap_generator, "GENERATOR_SOURCE_DIGEST", "edited")
+    again = _Generate(tmp_path, ScrapConfig(), 2, 2)
+    assert again[0].sdf_path.parent.parent != first[0].sdf_path.parent.parent
+    assert len(list(tmp_path.iterdir())) == 2
+
+
 def test_interrupted_generation_leaves_no_batch(
     tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -1,8 +1,9 @@
 """Seeded generation of a batch of scrap pieces as Drake SDFormat models, with a file cache.
 
 A batch is written into ``<cache>/scrap-<key>/`` where the key hashes the config, the seed, the
-count and GENERATOR_VERSION. A batch is generated into a temporary folder that is renamed into
-place only when complete, so an interrupted run never leaves a folder that looks finished.
+count, GENERATOR_VERSION and the generator's own source (GENERATOR_SOURCE_DIGEST). A batch is
+generated into a temporary folder that is renamed into place only when complete, so an
+interrupted run never leaves a folder that looks finished.
 """
 
 import dataclasses
@@ -35,6 +36,19 @@ from models.scrap.writers import (
 
 # Bump whenever a change alters generated files, so stale cache folders are not reused.
 GENERATOR_VERSION = "3"
+
+
+def _SourceDigest() -> str:
+    """A digest of this package's Python sources. It is part of the cache key, so any edit to the
+    generator makes new batches: a forgotten GENERATOR_VERSION bump (the CuAl wraps, 0fdc617)
+    once let episodes load the earlier pieces from the cache."""
+    digest = hashlib.sha256()
+    for path in sorted(pathlib.Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+GENERATOR_SOURCE_DIGEST = _SourceDigest()
 # Environment variable naming the cache root.
 CACHE_ENVIRONMENT_VARIABLE = "SCRAPSORT_CACHE"
 MANIFEST_FILE_NAME = "manifest.json"
@@ -89,6 +103,7 @@ def _CacheKey(config: ScrapConfig, seed: int, count: int) -> str:
         "seed": seed,
         "count": count,
         "generator_version": GENERATOR_VERSION,
+        "generator_source": GENERATOR_SOURCE_DIGEST,
     }
     text = json.dumps(description, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:20]
@@ -221,7 +236,8 @@ def _GenerateBatch(folder: pathlib.Path, config: ScrapConfig, seed: int, count: 
         entries.append(
             _WritePiece(folder / model_name, model_name, piece_class, config, piece_seed)
         )
-    manifest = {"generator_version": GENERATOR_VERSION, "seed": seed, "pieces": entries}
+    manifest = {"generator_version": GENERATOR_VERSION,
+                "generator_source": GENERATOR_SOURCE_DIGEST, "seed": seed, "pieces": entries}
     (folder / MANIFEST_FILE_NAME).write_text(json.dumps(manifest, indent=2) + "\n")
 
 
