@@ -42,6 +42,9 @@ class Outcome(enum.Enum):
     WRONG_BIN = "wrong_bin"  # One piece grasped and put in another class's bin.
     MULTI_PICK = "multi_pick"  # Several pieces ended in the bin at once.
     DROPPED_IN_TRANSIT = "dropped_in_transit"  # Held after the lift, lost before the release.
+    # Held until the pads opened over the bin, then landed outside it (bounced out, or fell
+    # past its wall).
+    LOST_AT_RELEASE = "lost_at_release"
     STUCK_TO_GRIPPER = "stuck_to_gripper"  # Still on the pads when they opened over the bin.
     MISSED = "missed"  # Nothing between the pads after closing.
     COLLISION = "collision"  # The fingers landed on a piece or a tray wall; nothing grasped.
@@ -57,6 +60,7 @@ FAILURE_CAUSES = (
     "missed",  # Nothing between the pads after closing.
     "collision",  # The fingers landed on a piece or a tray wall.
     "dropped_in_transit",  # Held after the lift, slipped or dropped before the bin.
+    "lost_at_release",  # Held over the bin until the release, but did not end in it.
     "stuck_to_gripper",  # Still on the pads after the release.
     "multi_pick",  # Several pieces carried into a bin at once.
     "wrong_bin",  # One piece put into another class's bin (misclassified).

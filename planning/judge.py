@@ -117,18 +117,22 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
                 positions_after: np.ndarray, held_after_lift: list[str],
                 approach_contact_force: float, collision_force: float,
                 tracking_error: float = 0.0, unreachable_error: float = np.inf,
-                timed_out: bool = False, held_after_release: tuple[str, ...] = ()) -> Judgement:
+                timed_out: bool = False, held_after_release: tuple[str, ...] = (),
+                held_at_release: tuple[str, ...] = ()) -> Judgement:
     """Classifies one action's outcome from the pieces' locations before and after it.
 
     An action cut short by the episode's time budget is a timeout; one during which the tcp
     strayed more than ``unreachable_error`` from its commanded pose while reaching for the
     piece (``tracking_error``) and that achieved nothing is unreachable (differential IK could
     not follow the motion). ``approach_contact_force`` counts the fingers' contact with pieces
-    and with the tray walls before the pads close.
+    and with the tray walls before the pads close. ``held_at_release`` are the pieces still in
+    the air when the pads began to open over the bin, ``held_after_release`` those still there
+    when they had opened.
     """
     judgement = _JudgeAction(action_type, pieces, locations_before, locations_after,
                              positions_before, positions_after, held_after_lift,
-                             approach_contact_force, collision_force, held_after_release)
+                             approach_contact_force, collision_force, held_after_release,
+                             held_at_release)
     if timed_out:
         return dataclasses.replace(judgement, outcome=Outcome.TIMEOUT, failure_cause="timeout")
     failed = judgement.outcome in (Outcome.MISSED, Outcome.COLLISION, Outcome.NO_EFFECT)
@@ -140,7 +144,7 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
 
 def _JudgeAction(action_type, pieces, locations_before, locations_after, positions_before,
                  positions_after, held_after_lift, approach_contact_force,
-                 collision_force, held_after_release) -> Judgement:
+                 collision_force, held_after_release, held_at_release) -> Judgement:
     moved = [piece.name for piece, before, after in
              zip(pieces, positions_before, positions_after, strict=True)
              if np.linalg.norm(after - before) > MOVED_DISTANCE]
@@ -168,6 +172,9 @@ def _JudgeAction(action_type, pieces, locations_before, locations_after, positio
         # Still on the pads when they had opened over the bin (it may fall off later, on the
         # way back): the release failed, not the transport.
         outcome, cause = Outcome.STUCK_TO_GRIPPER, "stuck_to_gripper"
+    elif held_at_release:
+        # Carried all the way, then not caught by the bin.
+        outcome, cause = Outcome.LOST_AT_RELEASE, "lost_at_release"
     elif held_after_lift:
         outcome, cause = Outcome.DROPPED_IN_TRANSIT, "dropped_in_transit"
     elif approach_contact_force > collision_force:

@@ -74,6 +74,8 @@ class PlannerState:
     # Pieces still in the air when the pads have opened over the bin, after the last release
     # retry (None until then), and the retries made (motion.release_retries).
     held_after_release: tuple[str, ...] | None = None
+    # Pieces in the air when the pads begin to open over the bin (None until then).
+    held_at_release: tuple[str, ...] | None = None
     release_retries: int = 0
     # Finger contact force at the top of the lift, and the held pieces' poses in the finger
     # frame then; the largest slip since; finger forces by piece body; the tcp's largest
@@ -230,18 +232,16 @@ class Planner(LeafSystem):
         if lift is not None and time >= lift[1] and state.width_after_lift is None:
             updates["width_after_lift"] = width
             updates["force_at_lift"] = force
-            positions = PiecePositions(poses, self._pieces)
-            held = tuple(piece.name for piece, p in zip(self._pieces, positions, strict=True)
-                         if p[2] > self._regions.held_height)
+            held = self._HeldPieces(poses)
             updates["held_after_lift"] = held
             updates["X_FPieces_lift"] = tuple(
                 (piece.body_index, X_WF.InvertAndCompose(poses[piece.body_index]))
                 for piece in self._pieces if piece.name in held)
         release = plan.phases.get("release")
+        if release is not None and time >= release[0] and state.held_at_release is None:
+            updates["held_at_release"] = self._HeldPieces(poses)
         if release is not None and time >= release[1] and state.held_after_release is None:
-            positions = PiecePositions(poses, self._pieces)
-            held = tuple(piece.name for piece, p in zip(self._pieces, positions, strict=True)
-                         if p[2] > self._regions.held_height)
+            held = self._HeldPieces(poses)
             if held and state.release_retries < self._geometry.motion.release_retries:
                 # A piece stayed on a pad: shake it off (re-closing first from the second try
                 # on) before going home. The earlier phases keep their times.
@@ -307,10 +307,17 @@ class Planner(LeafSystem):
             state, mode=Mode.EXECUTING, mode_start_time=time, plan=plan, action=action,
             action_start_time=time, locations_before=locations, positions_before=positions,
             peak_force=0.0, approach_force=0.0, width_at_close=None, width_after_lift=None,
-            held_after_lift=(), held_after_release=None, release_retries=0, force_at_lift=None,
+            held_after_lift=(), held_after_release=None, held_at_release=None,
+            release_retries=0, force_at_lift=None,
             X_FPieces_lift=(), slip=None,
             forces_by_body=(), tracking_error=0.0,
         )
+
+    def _HeldPieces(self, poses) -> tuple[str, ...]:
+        """The pieces in the air (above the held height), by name."""
+        positions = PiecePositions(poses, self._pieces)
+        return tuple(piece.name for piece, p in zip(self._pieces, positions, strict=True)
+                     if p[2] > self._regions.held_height)
 
     def _RecordOutcome(self, state: PlannerState, time: float, positions: np.ndarray,
                        locations: tuple[str, ...], timed_out: bool = False) -> PlannerState:
@@ -324,6 +331,7 @@ class Planner(LeafSystem):
             approach_contact_force=state.approach_force, collision_force=COLLISION_FORCE,
             tracking_error=state.tracking_error, unreachable_error=UNREACHABLE_TRACKING_ERROR,
             timed_out=timed_out, held_after_release=tuple(state.held_after_release or ()),
+            held_at_release=tuple(state.held_at_release or ()),
         )
         held = set(state.held_after_lift)
         forces = dict(state.forces_by_body)

@@ -54,11 +54,20 @@ SCENES = {
     },
     # A copper piece with an aluminium fin (scrap seed 213) pinched near one end, the pads
     # askew: it holds through the lift, swings about the pads and is flung out as the carry
-    # speeds up.
+    # speeds up. Chaotic: at x = 0.4308, pads at 1.35, 1.38 and 1.40 rad drop it and 1.42 and
+    # 1.45 rad hold it (2026-12-16, after the CuAl wraps); 1.38 is the middle of the drops.
     "dropped_in_transit": {
         "random_seed": 213,
         "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
-        "episode": {"script": [_Grasp(0.4308, 0.0, 1.45, "CuAl")]},
+        "episode": {"script": [_Grasp(0.4308, 0.0, 1.38, "CuAl")]},
+    },
+    # Carried all the way to a Cu "bin" only 5 mm wide and flat: released over it, the piece
+    # lands beside it.
+    "lost_at_release": {
+        "bins": [{"piece_class": "Cu", "center": [0.05, 0.40], "inner_width": 0.005,
+                  "wall_height": 0.0005},
+                 {"piece_class": "CuAl", "center": [0.05, -0.40]}],
+        "episode": {"script": [_Grasp(0.45, 0.0, math.pi / 2)]},
     },
     # A bent copper tube (scrap seed 23) grasped across its middle stays on a pad when the pads
     # open over the bin: the pad is wedged between the tube's two end segments. Found by trying
@@ -98,6 +107,9 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
     if cause == "dropped_in_transit":
         assert record["finger_force_at_lift"] > 1.0  # Held at the top of the lift,
         assert record["slip_during_transport"] > 0.05  # then lost before the release.
+    if cause == "lost_at_release":
+        assert record["slip_during_transport"] < 0.01  # Held still to the release,
+        assert record["pieces_out_of_workspace"] == ["scrap_000"]  # then not in the bin.
     if cause in ("wrong_bin", "multi_pick"):
         assert record["finger_force_at_lift"] > 1.0
         assert record["slip_during_transport"] < 0.01

@@ -296,6 +296,7 @@ def test_make_policy_registers_gn_and_heuristic(tmp_path):
     (Outcome.MISSED, 0.0),
     (Outcome.COLLISION, 0.0),
     (Outcome.DROPPED_IN_TRANSIT, 0.0),
+    (Outcome.LOST_AT_RELEASE, 0.0),
     (Outcome.STUCK_TO_GRIPPER, 0.0),
     (Outcome.UNREACHABLE, 0.0),
     (Outcome.TIMEOUT, 0.0),

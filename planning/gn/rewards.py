@@ -21,7 +21,8 @@ FAILED_REWARD = 0.0
 WRONGLY_SORTED_REWARD = -1.0
 
 _FAILED_GRASPS = (Outcome.MISSED, Outcome.COLLISION, Outcome.DROPPED_IN_TRANSIT,
-                  Outcome.STUCK_TO_GRIPPER, Outcome.UNREACHABLE, Outcome.TIMEOUT)
+                  Outcome.LOST_AT_RELEASE, Outcome.STUCK_TO_GRIPPER, Outcome.UNREACHABLE,
+                  Outcome.TIMEOUT)
 
 
 def GraspReward(outcome: Outcome, pieces_into_bins: Mapping[str, str] | None = None,
