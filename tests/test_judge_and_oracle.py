@@ -48,27 +48,27 @@ def test_grasp_outcomes(after, held, force, outcome):
     assert _Judge(after, held, force).outcome == outcome
 
 
+def _JudgeCarried(after, held_at_release):
+    """Piece "a" held at the top of the lift, and (or not) still in the air at the release."""
+    before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
+    return JudgeAction(action_type="grasp", pieces=PIECES,
+                       locations_before=["tray", "tray"], locations_after=after,
+                       positions_before=before, positions_after=before + 0.1,
+                       held_after_lift=["a"], approach_contact_force=0.0,
+                       collision_force=2.0, held_at_release=held_at_release)
+
+
 @pytest.mark.parametrize("after, outcome", [
     (["out", "tray"], Outcome.LOST_AT_RELEASE),  # Bounced out of the bin.
     (["bin:Cu", "tray"], Outcome.SORTED_CORRECTLY),
 ])
 def test_a_piece_carried_to_the_release_is_lost_there_or_sorted(after, outcome):
-    before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
-    judgement = JudgeAction(action_type="grasp", pieces=PIECES,
-                            locations_before=["tray", "tray"], locations_after=after,
-                            positions_before=before, positions_after=before + 0.1,
-                            held_after_lift=["a"], approach_contact_force=0.0,
-                            collision_force=2.0, held_at_release=("a",))
+    judgement = _JudgeCarried(after, held_at_release=("a",))
     assert judgement.outcome == outcome
-    # Not carried as far as the release: lost on the way.
     if outcome == Outcome.LOST_AT_RELEASE:
         assert judgement.failure_cause == "lost_at_release"
-        dropped = JudgeAction(action_type="grasp", pieces=PIECES,
-                              locations_before=["tray", "tray"], locations_after=after,
-                              positions_before=before, positions_after=before + 0.1,
-                              held_after_lift=["a"], approach_contact_force=0.0,
-                              collision_force=2.0)
-        assert dropped.outcome == Outcome.DROPPED_IN_TRANSIT
+        # Not carried as far as the release: lost on the way.
+        assert _JudgeCarried(after, held_at_release=()).outcome == Outcome.DROPPED_IN_TRANSIT
 
 
 def test_a_piece_still_on_the_open_pads_is_stuck_even_if_it_falls_off_later():

@@ -34,8 +34,12 @@ from models.scrap.writers import (
     WriteVisualObj,
 )
 
-# Bump whenever a change alters generated files, so stale cache folders are not reused.
+# Edits to this package's sources change the cache key by themselves (GENERATOR_SOURCE_DIGEST);
+# bump this for a change from outside them that alters generated files.
 GENERATOR_VERSION = "3"
+# Environment variable naming the cache root.
+CACHE_ENVIRONMENT_VARIABLE = "SCRAPSORT_CACHE"
+MANIFEST_FILE_NAME = "manifest.json"
 
 
 def _SourceDigest() -> str:
@@ -49,9 +53,6 @@ def _SourceDigest() -> str:
 
 
 GENERATOR_SOURCE_DIGEST = _SourceDigest()
-# Environment variable naming the cache root.
-CACHE_ENVIRONMENT_VARIABLE = "SCRAPSORT_CACHE"
-MANIFEST_FILE_NAME = "manifest.json"
 # Target sizes are drawn this fraction of the range away from its ends, so the fitted size
 # (within body.SIZE_TOLERANCE) stays inside the range.
 SIZE_MARGIN_FRACTION = 0.01
