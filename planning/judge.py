@@ -123,11 +123,12 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
 
     An action cut short by the episode's time budget is a timeout; one during which the tcp
     strayed more than ``unreachable_error`` from its commanded pose while reaching for the
-    piece (``tracking_error``) and that achieved nothing is unreachable (differential IK could
-    not follow the motion). ``approach_contact_force`` counts the fingers' contact with pieces
-    and with the tray walls before the pads close. ``held_at_release`` are the pieces still in
-    the air when the pads began to open over the bin, ``held_after_release`` those still there
-    when they had opened.
+    piece (``tracking_error``) and that achieved nothing, touching nothing on the way, is
+    unreachable (differential IK could not follow the motion). A collision stays a
+    collision: a finger held up by a wall makes the arm lag too. ``approach_contact_force``
+    counts the fingers' contact with pieces and with the tray walls before the pads close.
+    ``held_at_release`` are the pieces still in the air when the pads began to open over the
+    bin, ``held_after_release`` those still there when they had opened.
     """
     judgement = _JudgeAction(action_type, pieces, locations_before, locations_after,
                              positions_before, positions_after, held_after_lift,
@@ -135,7 +136,7 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
                              held_at_release)
     if timed_out:
         return dataclasses.replace(judgement, outcome=Outcome.TIMEOUT, failure_cause="timeout")
-    failed = judgement.outcome in (Outcome.MISSED, Outcome.COLLISION, Outcome.NO_EFFECT)
+    failed = judgement.outcome in (Outcome.MISSED, Outcome.NO_EFFECT)
     if tracking_error > unreachable_error and failed:
         return dataclasses.replace(judgement, outcome=Outcome.UNREACHABLE,
                                    failure_cause="unreachable")

@@ -102,8 +102,12 @@ class ArmConfig:
 
 @dataclasses.dataclass
 class GripperConfig:
-    # Grip force limit between the pads, N (2F-85: 20 to 235 N).
-    grip_force: float = 25.0
+    # Force limit of the finger servo, N (2F-85: 20 to 235 N). The pads squeeze a piece w thick
+    # with min(grip_force, position_gain * w / 4): the servo's setpoint stops at closed, so
+    # below 4 grip_force / position_gain (30 mm) the squeeze is the servo's stiffness times w,
+    # not the set force. A real 2F-85 presses with the set force at any width; that model
+    # squeezed thin edges out of the pads and lost more pieces (README, Sec. VI-D).
+    grip_force: float = 150.0
     # Closing and opening speed of the pads, m/s of opening (2F-85: 0.02 to 0.15).
     speed: float = 0.15
     # Stiffness and damping of the finger position servo, N/m and N s/m.

@@ -53,17 +53,21 @@ SCENES = {
         "episode": {"script": [{"type": "push", "x": 0.45, "y": 0.18, "theta": math.pi / 2}]},
     },
     # A copper piece with an aluminium fin (scrap seed 213) pinched near one end, the pads
-    # askew: it holds through the lift, swings about the pads and is flung out as the carry
-    # speeds up. Chaotic: at x = 0.4308, pads at 1.35, 1.38 and 1.40 rad drop it and 1.42 and
-    # 1.45 rad hold it (2026-12-16, after the CuAl wraps); 1.38 is the middle of the drops.
+    # askew, in a light grip (25 N; the default's 150 N holds it): it holds through the lift,
+    # swings about the pads and is flung out as the carry speeds up. Chaotic: at x = 0.4308,
+    # pads at 1.35, 1.38 and 1.40 rad drop it and 1.42 and 1.45 rad hold it (2026-12-16, after
+    # the CuAl wraps); 1.38 is the middle of the drops.
     "dropped_in_transit": {
         "random_seed": 213,
+        "gripper": {"grip_force": 25.0},
         "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
         "episode": {"script": [_Grasp(0.4308, 0.0, 1.38, "CuAl")]},
     },
     # Carried all the way to a Cu "bin" only 5 mm wide and flat: released over it, the piece
-    # lands beside it.
+    # lands beside it. In a light grip (25 N): the default's firm one drops it straight onto
+    # the 5 mm bin.
     "lost_at_release": {
+        "gripper": {"grip_force": 25.0},
         "bins": [{"piece_class": "Cu", "center": [0.05, 0.40], "inner_width": 0.005,
                   "wall_height": 0.0005},
                  {"piece_class": "CuAl", "center": [0.05, -0.40]}],
@@ -116,7 +120,10 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
 
 
 @pytest.mark.parametrize("x, theta, cause", [
-    # A finger lands on the top of the +x wall (x = 0.675): the descent and the closing stop.
+    # A finger lands on the top of the +x wall (x = 0.675): the descent stops, and the arm,
+    # held up, lags its command by about 3 cm (2.7 cm at a 25 N grip, 3.3 cm at 150 N, where
+    # the closing pads drag the finger off the wall). The wall explains the lag: a collision,
+    # whatever the tracking error.
     (0.647, 1.9635, "collision"),
     # A plain miss: nothing between the pads. The arm then lags at its joint speed limits on
     # the way to the bin and home, by more than the unreachable threshold, which says nothing
@@ -131,7 +138,21 @@ def test_grasps_by_the_wall_are_judged_by_what_the_fingers_met(x, theta, cause, 
                  (tmp_path / "episode.jsonl").read_text().splitlines()]
     assert record["failure_cause"] == cause
     assert record["peak_finger_contact_force"] == 0.0  # No piece was touched.
-    assert record["tracking_error"] < 0.03
+    if cause == "missed":
+        assert record["tracking_error"] < 0.03
+
+
+def test_the_default_grip_holds_the_pinch_that_a_light_grip_drops(tmp_path):
+    """The "dropped_in_transit" scene with the default grip force (150 N): sorted."""
+    scene = _Merged(SCENES["dropped_in_transit"])
+    del scene["gripper"]
+    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(scene))
+    RunEpisode(scenario, tmp_path, record_replay=False, show_progress=False)
+    (record,) = [json.loads(line) for line in
+                 (tmp_path / "episode.jsonl").read_text().splitlines()]
+    assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
+    assert record["pieces_into_bins"] == {"scrap_000": "CuAl"}
+    assert record["finger_force_at_lift"] > 25.0  # More than the light grip could give.
 
 
 def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):

@@ -88,10 +88,13 @@ def test_unreachable_and_timeout():
         return JudgeAction(action_type="grasp", pieces=PIECES,
                            locations_before=["tray", "tray"], locations_after=["tray", "tray"],
                            positions_before=before, positions_after=before, held_after_lift=[],
-                           approach_contact_force=0.0, collision_force=2.0, **extra)
+                           **{"approach_contact_force": 0.0, "collision_force": 2.0, **extra})
 
     assert Judge(tracking_error=0.1, unreachable_error=0.03).failure_cause == "unreachable"
     assert Judge(tracking_error=0.01, unreachable_error=0.03).failure_cause == "missed"
+    # A finger on a wall holds the arm up: the lag comes from the collision.
+    assert Judge(tracking_error=0.1, unreachable_error=0.03,
+                 approach_contact_force=5.0).failure_cause == "collision"
     assert Judge(timed_out=True).outcome == Outcome.TIMEOUT
 
 
