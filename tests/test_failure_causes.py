@@ -83,6 +83,13 @@ SCENES = {
 }
 
 
+def _Records(scene: dict, out) -> list[dict]:
+    """Runs the whole scene (BASE already merged in) on the small scenario; its records."""
+    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(scene))
+    RunEpisode(scenario, out, record_replay=False, show_progress=False)
+    return [json.loads(line) for line in (out / "episode.jsonl").read_text().splitlines()]
+
+
 def _Merged(changes: dict) -> dict:
     merged = copy.deepcopy(BASE)
     for key, value in changes.items():
@@ -95,10 +102,7 @@ def _Merged(changes: dict) -> dict:
 
 @pytest.mark.parametrize("cause", sorted(SCENES))
 def test_scripted_scene_causes_its_failure(cause, tmp_path):
-    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(_Merged(SCENES[cause])))
-    RunEpisode(scenario, tmp_path / cause, record_replay=False, show_progress=False)
-    records = [json.loads(line) for line in
-               (tmp_path / cause / "episode.jsonl").read_text().splitlines()]
+    records = _Records(_Merged(SCENES[cause]), tmp_path / cause)
     assert len(records) == 1
     (record,) = records
     assert record["failure_cause"] == cause
@@ -132,10 +136,7 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
 ])
 def test_grasps_by_the_wall_are_judged_by_what_the_fingers_met(x, theta, cause, tmp_path):
     changes = {"episode": {"script": [_Grasp(x, -0.05, theta)]}}
-    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(_Merged(changes)))
-    RunEpisode(scenario, tmp_path, record_replay=False, show_progress=False)
-    (record,) = [json.loads(line) for line in
-                 (tmp_path / "episode.jsonl").read_text().splitlines()]
+    (record,) = _Records(_Merged(changes), tmp_path)
     assert record["failure_cause"] == cause
     assert record["peak_finger_contact_force"] == 0.0  # No piece was touched.
     if cause == "missed":
@@ -146,10 +147,7 @@ def test_the_default_grip_holds_the_pinch_that_a_light_grip_drops(tmp_path):
     """The "dropped_in_transit" scene with the default grip force (150 N): sorted."""
     scene = _Merged(SCENES["dropped_in_transit"])
     del scene["gripper"]
-    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(scene))
-    RunEpisode(scenario, tmp_path, record_replay=False, show_progress=False)
-    (record,) = [json.loads(line) for line in
-                 (tmp_path / "episode.jsonl").read_text().splitlines()]
+    (record,) = _Records(scene, tmp_path)
     assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
     assert record["pieces_into_bins"] == {"scrap_000": "CuAl"}
     assert record["finger_force_at_lift"] > 25.0  # More than the light grip could give.
@@ -157,10 +155,7 @@ def test_the_default_grip_holds_the_pinch_that_a_light_grip_drops(tmp_path):
 
 def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):
     """The "stuck_to_gripper" scene with the default release retries: the shake frees it."""
-    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(_Merged(STUCK_SCENE)))
-    RunEpisode(scenario, tmp_path, record_replay=False, show_progress=False)
-    (record,) = [json.loads(line) for line in
-                 (tmp_path / "episode.jsonl").read_text().splitlines()]
+    (record,) = _Records(_Merged(STUCK_SCENE), tmp_path)
     assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
     assert record["pieces_into_bins"] == {"scrap_000": "Cu"}
     assert record["release_retries"] >= 1

@@ -83,12 +83,13 @@ def test_a_piece_still_on_the_open_pads_is_stuck_even_if_it_falls_off_later():
 
 
 def test_unreachable_and_timeout():
-    def Judge(**extra):
+    def Judge(approach_contact_force=0.0, **extra):
         before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
         return JudgeAction(action_type="grasp", pieces=PIECES,
                            locations_before=["tray", "tray"], locations_after=["tray", "tray"],
                            positions_before=before, positions_after=before, held_after_lift=[],
-                           **{"approach_contact_force": 0.0, "collision_force": 2.0, **extra})
+                           approach_contact_force=approach_contact_force, collision_force=2.0,
+                           **extra)
 
     assert Judge(tracking_error=0.1, unreachable_error=0.03).failure_cause == "unreachable"
     assert Judge(tracking_error=0.01, unreachable_error=0.03).failure_cause == "missed"
