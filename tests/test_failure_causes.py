@@ -4,10 +4,16 @@ import copy
 import json
 import math
 
+import numpy as np
 import pytest
 import yaml
+from pydrake.geometry import Role
+from pydrake.systems.analysis import Simulator
 
+from diagrams.sorting import MakeSortingDiagram, SetSortingInitialState
 from planning.actions import FAILURE_CAUSES, Outcome
+from planning.planner import Mode
+from planning.policies.oracle import PAD_THICKNESS
 from scrapsort.episode import RunEpisode
 from scrapsort.scenario import LoadScenario
 
@@ -159,3 +165,39 @@ def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):
     assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
     assert record["pieces_into_bins"] == {"scrap_000": "Cu"}
     assert record["release_retries"] >= 1
+
+
+def test_the_brush_stays_upright_and_firm_in_the_pads_through_a_push():
+    """The "pushed_out_of_workspace" push, watched every 0.1 s from fetch to put-back: the
+    pads hold the 20 mm handle at about its width, and the brush stays upright. (With the
+    handle in point contact the pads sank 7 mm into it each, and it tilted by 26 degrees;
+    compliant hydroelastic, it was dragged out of its holder at the put-back.)"""
+    scene = _Merged(SCENES["pushed_out_of_workspace"])
+    scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(scene))
+    setup = MakeSortingDiagram(scenario)
+    simulator = Simulator(setup.diagram)
+    context = simulator.get_mutable_context()
+    SetSortingInitialState(setup, context, scenario)
+    plant, planner = setup.plant, setup.planner
+    plant_context = plant.GetMyContextFromRoot(context)
+    brush = plant.GetBodyByName("brush")
+    X_WB_start = plant.EvalBodyPoseInWorld(plant_context, brush)
+    z_rest = X_WB_start.translation()[2]
+    inspector = setup.station.GetSubsystemByName("scene_graph").model_inspector()
+    pads = [geometry for geometry in inspector.GetAllGeometryIds(Role.kProximity)
+            if inspector.GetName(geometry).endswith("::pad")]
+    assert len(pads) == 2
+    tilts, held_gaps = [], []
+    while planner.GetPlannerState(planner.GetMyContextFromRoot(context)).mode != Mode.DONE:
+        simulator.AdvanceTo(context.get_time() + 0.1)
+        X_WB = plant.EvalBodyPoseInWorld(plant_context, brush)
+        tilts.append(math.degrees(math.acos(min(1.0, X_WB.rotation().matrix()[2, 2]))))
+        if X_WB.translation()[2] > z_rest + 0.01:  # Lifted: in the pads.
+            query = plant.get_geometry_query_input_port().Eval(plant_context)
+            p_WP = [query.GetPoseInWorld(pad).translation() for pad in pads]
+            held_gaps.append(float(np.linalg.norm(p_WP[1] - p_WP[0])) - PAD_THICKNESS)
+    assert len(held_gaps) > 20  # The brush was carried to the sweep and back.
+    assert max(tilts) < 5.0
+    assert min(held_gaps) > 0.019  # The handle is 20 mm thick.
+    X_WB = plant.EvalBodyPoseInWorld(plant_context, brush)
+    assert np.linalg.norm(X_WB.translation() - X_WB_start.translation()) < 0.01  # Put back.
