@@ -185,6 +185,7 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
         bin_centers={b.piece_class: (b.center[0], b.center[1], 0.008) for b in scenario.bins},
         motion=scenario.motion,
         gripper_speed=scenario.gripper.speed,
+        X_WBrushHome=layout.X_WBrushHome,
     )
     planner = builder.AddNamedSystem(
         "planner",

@@ -36,6 +36,8 @@ class PrimitiveGeometry:
     bin_centers: dict[str, tuple[float, float, float]]  # Bin floor top centre, by class.
     motion: MotionConfig
     gripper_speed: float  # Pad opening speed, m/s.
+    # The brush standing in its holder, where a push puts it back (None: no brush).
+    X_WBrushHome: RigidTransform | None = None
 
     def CloseDuration(self, opening: float) -> float:
         return opening / self.gripper_speed + 0.25
@@ -129,7 +131,7 @@ def _ApproachCloseLift(builder: MotionBuilder, x: float, y: float, theta: float,
 
 def PlanPush(action: PushAction, start_time: float, X_WT_start: RigidTransform,
              X_WBrush: RigidTransform, geometry: PrimitiveGeometry) -> MotionPlan:
-    """The push primitive: fetch the brush, sweep along theta, put the brush back.
+    """The push primitive: fetch the brush, sweep along theta, put the brush back in its holder.
 
     The pads close across the handle along the brush's sweep axis (its x), so the sweep's
     resistance presses the handle into a pad instead of relying on friction alone.
@@ -167,13 +169,21 @@ def PlanPush(action: PushAction, start_time: float, X_WT_start: RigidTransform,
     builder.MoveTo(TopDownGripperPose(*end, z_sweep, theta_sweep), motion.push_duration, "sweep")
     builder.MoveTo(TopDownGripperPose(*end, z_travel, theta_sweep), motion.lift_duration,
                    "raise_brush")
-    builder.MoveTo(TopDownGripperPose(brush_x, brush_y, z_travel, theta_brush),
+    # Back to the middle of the holder, not to where the brush was fetched: the handle can
+    # slide a centimetre along the pads in a sweep, and put back where it was taken from, the
+    # brush walked off the holder's plate over a dozen pushes and stood tilted on its edge.
+    X_WHome = geometry.X_WBrushHome if geometry.X_WBrushHome is not None else X_WBrush
+    home_x, home_y, home_z = X_WHome.translation()
+    home_axis = X_WHome.rotation().matrix()[:, 0]
+    theta_home = NearestEquivalentAngle(float(np.arctan2(home_axis[1], home_axis[0])),
+                                        theta_sweep)
+    builder.MoveTo(TopDownGripperPose(home_x, home_y, z_travel, theta_home),
                    motion.move_duration, "return_brush")
-    builder.MoveTo(TopDownGripperPose(brush_x, brush_y, z_handle + 0.002, theta_brush),
-                   motion.approach_duration, "place_brush")
+    builder.MoveTo(TopDownGripperPose(home_x, home_y, home_z + grasp_height + 0.002,
+                                      theta_home), motion.approach_duration, "place_brush")
     builder.SetOpening(motion.pregrasp_opening)
     builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release_brush")
-    builder.MoveTo(TopDownGripperPose(brush_x, brush_y, z_travel, theta_brush),
+    builder.MoveTo(TopDownGripperPose(home_x, home_y, z_travel, theta_home),
                    motion.lift_duration)
     builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
     return builder.Build()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import yaml
 from pydrake.geometry import Role
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
 from diagrams.sorting import MakeSortingDiagram, SetSortingInitialState
@@ -168,10 +169,12 @@ def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):
 
 
 def test_the_brush_stays_upright_and_firm_in_the_pads_through_a_push():
-    """The "pushed_out_of_workspace" push, watched every 0.1 s from fetch to put-back: the
-    pads hold the 20 mm handle at about its width, and the brush stays upright. (With the
-    handle in point contact the pads sank 7 mm into it each, and it tilted by 26 degrees;
-    compliant hydroelastic, it was dragged out of its holder at the put-back.)"""
+    """The "pushed_out_of_workspace" push, watched every 0.1 s from fetch to put-back, with the
+    brush standing 2 cm off the middle of its holder in x and y: the pads hold the 20 mm handle
+    at its width, the brush stays upright, and it is put back in the middle of the holder.
+    (With the handle in point contact the pads sank 7 mm into it each, and it tilted by 26
+    degrees; compliant hydroelastic, it was dragged out of its holder at the put-back; put
+    back where it was fetched, it walked off the holder over a dozen pushes.)"""
     scene = _Merged(SCENES["pushed_out_of_workspace"])
     scenario = LoadScenario(name_or_file="small", overrides=yaml.safe_dump(scene))
     setup = MakeSortingDiagram(scenario)
@@ -181,8 +184,10 @@ def test_the_brush_stays_upright_and_firm_in_the_pads_through_a_push():
     plant, planner = setup.plant, setup.planner
     plant_context = plant.GetMyContextFromRoot(context)
     brush = plant.GetBodyByName("brush")
-    X_WB_start = plant.EvalBodyPoseInWorld(plant_context, brush)
-    z_rest = X_WB_start.translation()[2]
+    X_WHome = plant.EvalBodyPoseInWorld(plant_context, brush)
+    z_rest = X_WHome.translation()[2]
+    plant.SetFreeBodyPose(plant_context, brush, RigidTransform(
+        X_WHome.rotation(), X_WHome.translation() + [0.02, 0.02, 0.0]))
     inspector = setup.station.GetSubsystemByName("scene_graph").model_inspector()
     pads = [geometry for geometry in inspector.GetAllGeometryIds(Role.kProximity)
             if inspector.GetName(geometry).endswith("::pad")]
@@ -196,8 +201,10 @@ def test_the_brush_stays_upright_and_firm_in_the_pads_through_a_push():
             query = plant.get_geometry_query_input_port().Eval(plant_context)
             p_WP = [query.GetPoseInWorld(pad).translation() for pad in pads]
             held_gaps.append(float(np.linalg.norm(p_WP[1] - p_WP[0])) - PAD_THICKNESS)
+    (record,) = planner.GetPlannerState(planner.GetMyContextFromRoot(context)).records
+    assert record.failure_cause == "pushed_out_of_workspace"  # The push did its work.
     assert len(held_gaps) > 20  # The brush was carried to the sweep and back.
     assert max(tilts) < 5.0
     assert min(held_gaps) > 0.019  # The handle is 20 mm thick.
     X_WB = plant.EvalBodyPoseInWorld(plant_context, brush)
-    assert np.linalg.norm(X_WB.translation() - X_WB_start.translation()) < 0.01  # Put back.
+    assert np.linalg.norm(X_WB.translation() - X_WHome.translation()) < 0.01
