@@ -175,8 +175,11 @@ def PlanPush(action: PushAction, start_time: float, X_WT_start: RigidTransform,
     X_WHome = geometry.X_WBrushHome if geometry.X_WBrushHome is not None else X_WBrush
     home_x, home_y, home_z = X_WHome.translation()
     home_axis = X_WHome.rotation().matrix()[:, 0]
+    # Near the fetch's angle, so that the wrist turns back as far as it turned for the sweep
+    # (near the sweep's, it could be half a turn from home, and differential IK lost the arm
+    # on the way back there).
     theta_home = NearestEquivalentAngle(float(np.arctan2(home_axis[1], home_axis[0])),
-                                        theta_sweep)
+                                        theta_brush)
     builder.MoveTo(TopDownGripperPose(home_x, home_y, z_travel, theta_home),
                    motion.move_duration, "return_brush")
     builder.MoveTo(TopDownGripperPose(home_x, home_y, home_z + grasp_height + 0.002,
