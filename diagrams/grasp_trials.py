@@ -178,7 +178,8 @@ class GraspTrialRunner:
             floor_height=self._floor, X_WT_home=self.X_WT_home,
             bin_centers={b.piece_class: (b.center[0], b.center[1], 0.008)
                          for b in scenario.bins},
-            motion=scenario.motion, gripper_speed=scenario.gripper.speed)
+            motion=scenario.motion, gripper_speed=scenario.gripper.speed,
+            X_WBrushHome=layout.X_WBrushHome)
         self._placed = scenario.pile.kind == "placed"
         self._scene: _Scene | None = None
         self.scene_index = -1

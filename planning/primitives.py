@@ -36,8 +36,7 @@ class PrimitiveGeometry:
     bin_centers: dict[str, tuple[float, float, float]]  # Bin floor top centre, by class.
     motion: MotionConfig
     gripper_speed: float  # Pad opening speed, m/s.
-    # The brush standing in its holder, where a push puts it back (None: no brush).
-    X_WBrushHome: RigidTransform | None = None
+    X_WBrushHome: RigidTransform  # The brush standing in its holder, where a push puts it back.
 
     def CloseDuration(self, opening: float) -> float:
         return opening / self.gripper_speed + 0.25
@@ -172,9 +171,8 @@ def PlanPush(action: PushAction, start_time: float, X_WT_start: RigidTransform,
     # Back to the middle of the holder, not to where the brush was fetched: the handle can
     # slide a centimetre along the pads in a sweep, and put back where it was taken from, the
     # brush walked off the holder's plate over a dozen pushes and stood tilted on its edge.
-    X_WHome = geometry.X_WBrushHome if geometry.X_WBrushHome is not None else X_WBrush
-    home_x, home_y, home_z = X_WHome.translation()
-    home_axis = X_WHome.rotation().matrix()[:, 0]
+    home_x, home_y, home_z = geometry.X_WBrushHome.translation()
+    home_axis = geometry.X_WBrushHome.rotation().matrix()[:, 0]
     # Near the fetch's angle, so that the wrist turns back as far as it turned for the sweep
     # (near the sweep's, it could be half a turn from home, and differential IK lost the arm
     # on the way back there).
