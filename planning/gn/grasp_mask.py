@@ -2,7 +2,7 @@
 
 The heightmap covers the tray's floor only, so the network cannot see the walls; and a grasp
 that failed without moving anything fails again on the unchanged scene (the simulation is
-deterministic, the network does not learn during an episode). Three masks, True where
+deterministic, the network does not learn during an episode). Four masks, True where
 allowed:
 
 - WallClearMask: the open fingers' footprint (their outer faces along the closing axis, the
@@ -16,6 +16,10 @@ allowed:
   Closing on two pieces lifts both, and a multi-pick of mixed classes puts one of them into
   the wrong bin; closing on none is a miss; a piece only in the region's side is pinched by
   the pads' ends.
+- PadLandingMask: the open pads' own footprints (a pad's thickness beyond each gripping face,
+  a pad's length across) land on free floor. The fingertips descend to the floor, so a pad
+  over any piece, a neighbour or the grasped piece's own end, lands on it: a collision, or a
+  piece pressed away before the pads close.
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
@@ -29,7 +33,7 @@ from planning.gn.config import GraspNetworkConfig
 from planning.gn.heightmap import Heightmap
 from planning.gn.network import GraspPrediction, PredictionFromScores
 from planning.policies.base import WorkspaceBounds
-from planning.policies.oracle import PAD_HALF_LENGTH, FingersClearWalls
+from planning.policies.oracle import PAD_HALF_LENGTH, PAD_THICKNESS, FingersClearWalls
 
 # A detection overlaps the pads' closing region when at least this many of its heightmap cells
 # lie in it (a neighbour's edge grazing the region is not counted).
@@ -80,6 +84,30 @@ def ClosingRegionKernel(theta: float, opening: float, pixel_size: float,
     along = np.abs(dx * np.cos(theta) + dy * np.sin(theta))
     across = np.abs(-dx * np.sin(theta) + dy * np.cos(theta))
     return ((along <= opening / 2) & (across <= half_width)).astype(np.float32)
+
+
+def PadFootprintKernel(theta: float, opening: float, pixel_size: float) -> np.ndarray:
+    """(K, K) float32, 1 on the cells under the two pads open by ``opening`` across
+    ``theta``: from each gripping face a pad's thickness outwards, a pad's length across."""
+    reach = opening / 2 + PAD_THICKNESS
+    half = int(np.ceil(np.hypot(reach, PAD_HALF_LENGTH) / pixel_size))
+    offsets = np.arange(-half, half + 1) * pixel_size
+    dx, dy = offsets[None, :], offsets[:, None]  # Columns along x, rows along y.
+    along = np.abs(dx * np.cos(theta) + dy * np.sin(theta))
+    across = np.abs(-dx * np.sin(theta) + dy * np.cos(theta))
+    return ((along > opening / 2) & (along <= reach)
+            & (across <= PAD_HALF_LENGTH)).astype(np.float32)
+
+
+def PadLandingMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
+    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], land where fewer than
+    OVERLAP_CELLS cells of any detection lie under them (a grazed edge is not counted)."""
+    occupied = (heightmap.instances >= 0).astype(np.float32)
+    return np.stack([
+        cv2.filter2D(occupied, -1, PadFootprintKernel(float(theta), opening,
+                                                      heightmap.pixel_size),
+                     borderType=cv2.BORDER_CONSTANT) < OVERLAP_CELLS - 0.5
+        for theta in angles])
 
 
 def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
