@@ -40,6 +40,10 @@ MINIMUM_SETTLE_WAIT = 0.2
 # contact, during an action that achieved nothing means differential IK could not follow the
 # motion (out of reach, joint limits), m.
 UNREACHABLE_TRACKING_ERROR = 0.03
+# A tcp still farther than this from the pose it holds between actions when the settle times
+# out means the arm is stuck (differential IK found no way there, as when a wrist's turn ran
+# into its joint limit): no later action could be executed, so the episode ends, m.
+ARM_STUCK_ERROR = 0.03
 # The phase whose end closes an action's reach: the tcp's tracking error counts until then.
 # Later, on the fast moves to a bin and home, the arm lags at its joint speed limit without
 # that saying anything about the action.
@@ -277,15 +281,24 @@ class Planner(LeafSystem):
         time = context.get_time()
         elapsed = time - state.mode_start_time
         speed = MaximumPieceSpeed(self._body_velocities.Eval(context), self._pieces)
-        settled = elapsed >= state.minimum_wait and speed < self._episode.settle_speed
+        poses = self._body_poses.Eval(context)
+        X_WT = poses[self._tcp_body_index].multiply(self._X_BT)
+        arm_error = float(np.linalg.norm(X_WT.translation() - state.X_WT_hold.translation()))
+        # The arm may still be catching up with the end of its plan (it lags at its joint
+        # speed limit on the fast moves): it has to arrive too.
+        arrived = arm_error <= ARM_STUCK_ERROR
+        settled = (elapsed >= state.minimum_wait and speed < self._episode.settle_speed
+                   and arrived)
         if not settled and elapsed < state.minimum_wait + self._episode.settle_timeout:
             return state
-        positions = PiecePositions(self._body_poses.Eval(context), self._pieces)
+        positions = PiecePositions(poses, self._pieces)
         locations = self._Locations(positions)
         if state.action is not None:
             state = self._RecordOutcome(state, time, positions, locations)
         if TRAY not in locations:
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="workspace_empty")
+        if not arrived:
+            return dataclasses.replace(state, mode=Mode.DONE, done_reason="arm_stuck")
         if state.action_index >= self._episode.max_actions:
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="action_budget")
         if time >= self._episode.max_sim_time:
@@ -297,7 +310,7 @@ class Planner(LeafSystem):
         if isinstance(action, GraspAction):
             plan = PlanGrasp(action, time, state.X_WT_hold, self._geometry)
         else:
-            X_WBrush = self._body_poses.Eval(context)[self._brush_body_index]
+            X_WBrush = poses[self._brush_body_index]
             if X_WBrush.rotation().matrix()[2, 2] < BRUSH_STANDING_COSINE:
                 # The brush fell (knocked out of the pads by a push): the primitive fetches it
                 # standing in its holder only, so no push can follow.
