@@ -194,10 +194,10 @@ class PushGraspConfig:
     # Take only grasps whose pads close over one detected piece (grasp_mask.SinglePieceMask):
     # a multi-pick of mixed classes sorts one of them wrongly. With none left, push.
     single_piece_grasps: bool = True
-    # Take only grasps whose open pads land on free floor (grasp_mask.PadLandingMask): the
-    # fingertips descend to the floor, and a pad landing on a piece (a neighbour, or the
-    # grasped piece's own end) collides with it or presses it away. With none left, push.
-    clear_pad_landing: bool = True
+    # Take only grasps whose open fingers land on free floor (grasp_mask.FingerLandingMask):
+    # the fingertips descend to the floor, and a finger landing on a piece (a neighbour, or
+    # the grasped piece's own end) collides with it or presses it away. With none left, push.
+    clear_finger_landing: bool = True
 
 
 @dataclasses.dataclass

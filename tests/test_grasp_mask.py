@@ -19,7 +19,7 @@ from planning.actions import GraspAction, PushAction
 from planning.gn.grasp_mask import (
     ClosingRegionKernel,
     ExclusionMask,
-    PadLandingMask,
+    FingerLandingMask,
     SinglePieceMask,
     WallClearMask,
 )
@@ -156,38 +156,50 @@ def test_single_piece_mask_wants_the_piece_on_the_closing_axis():
         assert not stray[0, row, column]
 
 
-def test_pad_landing_mask_keeps_the_pads_off_neighbours_and_the_pieces_own_ends():
-    # A neighbour beside the Cu piece, 41-50 mm from its middle across its length: pads
-    # closing across the Cu piece (along y, open 80 mm) land on it; pads closing along its
-    # length (x) land on free floor.
-    neighbour = (300, 273, 333, 280, "Cu")
+def test_finger_landing_mask_keeps_the_fingers_off_neighbours_and_the_pieces_own_ends():
+    # Neighbours beside the Cu piece, across its length: pads closing across the Cu piece
+    # (along y, open 80 mm) reach 40 mm from its middle, and each finger (pad and link) 18 mm
+    # beyond that. Closing along the piece's length (x), the fingers land on free floor.
+    under_pad = (300, 273, 333, 280, "Cu")  # 41-50 mm from the middle.
+    under_link = (300, 280, 333, 287, "Cu")  # 50-58 mm: beyond the pad, under its link.
+    clear = (300, 290, 333, 297, "Cu")  # 62-71 mm: beyond the finger.
     angles = np.array([0.0, np.pi / 2])
     center = RectangleCenter(*CU_PIECE[:4])
 
-    def Allowed(rectangles, mask=PadLandingMask, xy=center):
+    def Allowed(rectangles, mask=FingerLandingMask, xy=center):
         heightmap = HeightmapFromObservation(SceneObservation(rectangles), CLASSES, size=224,
                                              pixel_size=0.002)
         allowed = mask(heightmap, angles, opening=0.08)
         row, column = np.round(heightmap.WorldToPixels([xy])[0]).astype(int)
-        return allowed[:, row, column]
+        return list(allowed[:, row, column])
 
-    offset = RectangleCenter(*neighbour[:4]) - center
-    assert 0.041 < -offset[1] < 0.050 and abs(offset[0]) < 1e-9
-    assert Allowed([CU_PIECE]).all()
-    assert list(Allowed([CU_PIECE, neighbour])) == [True, False]
-    # The neighbour lies under a pad, outside the region the pads close over, so the
-    # single-piece mask alone would take that grasp.
-    assert Allowed([CU_PIECE, neighbour], SinglePieceMask).all()
-    # A piece 100 mm long: closing along its length, the pads land on its own ends.
+    def Span(rectangle):
+        """The nearest and farthest distance of a neighbour from the Cu piece's middle."""
+        u0, v0, u1, v1, _ = rectangle
+        return (center[1] - RectangleCenter(u0, v0, u1, v0 + 1)[1],
+                center[1] - RectangleCenter(u0, v1 - 1, u1, v1)[1])
+
+    assert 0.040 < Span(under_pad)[0] and Span(under_pad)[1] < 0.051
+    assert 0.049 < Span(under_link)[0] and Span(under_link)[1] < 0.058
+    assert 0.061 < Span(clear)[0]
+    assert Allowed([CU_PIECE]) == [True, True]
+    assert Allowed([CU_PIECE, under_pad]) == [True, False]
+    assert Allowed([CU_PIECE, under_link]) == [True, False]
+    assert Allowed([CU_PIECE, clear]) == [True, True]
+    # The neighbours lie outside the region the pads close over, so the single-piece mask
+    # alone would take that grasp.
+    assert Allowed([CU_PIECE, under_pad], SinglePieceMask) == [True, True]
+    # A piece 100 mm long: closing along its length, the fingers land on its own ends.
     long_piece = (260, 236, 341, 243, "Cu")
-    assert list(Allowed([long_piece], xy=RectangleCenter(*long_piece[:4]))) == [False, True]
-    # The policy: the network's best grasp lands a pad on the neighbour, so it is not taken
-    # (the stand-in scores every other grasp 0, so the policy pushes); without the mask it is.
-    observation = SceneObservation([CU_PIECE, neighbour])
+    assert Allowed([long_piece], xy=RectangleCenter(*long_piece[:4])) == [False, True]
+    # The policy: the network's best grasp lands a finger on the neighbour, so it is not
+    # taken (the stand-in scores every other grasp 0, so the policy pushes); without the
+    # mask it is.
+    observation = SceneObservation([CU_PIECE, under_link])
     network = StubNetwork(0.95, center, theta=np.pi / 2)
     rng = np.random.default_rng(0)
     assert isinstance(PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(
         observation, rng), PushAction)
-    unmasked = PushGraspPolicy(network, PushGraspConfig(clear_pad_landing=False),
+    unmasked = PushGraspPolicy(network, PushGraspConfig(clear_finger_landing=False),
                                MotionConfig())(observation, rng)
     assert isinstance(unmasked, GraspAction) and unmasked.theta == np.pi / 2

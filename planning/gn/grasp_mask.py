@@ -16,10 +16,12 @@ allowed:
   Closing on two pieces lifts both, and a multi-pick of mixed classes puts one of them into
   the wrong bin; closing on none is a miss; a piece only in the region's side is pinched by
   the pads' ends.
-- PadLandingMask: the open pads' own footprints (a pad's thickness beyond each gripping face,
-  a pad's length across) land on free floor. The fingertips descend to the floor, so a pad
-  over any piece, a neighbour or the grasped piece's own end, lands on it: a collision, or a
-  piece pressed away before the pads close.
+- FingerLandingMask: the open fingers' own footprints (each finger, pad and link, reaches
+  FINGER_OUTER_BEYOND_PAD beyond its gripping face, a pad's length across) land on free
+  floor. The fingertips descend to the floor, so a finger over any piece, a neighbour or the
+  grasped piece's own end, lands on it: a collision, or a piece pressed away before the pads
+  close. (The first grasp of seed 0 in the Sec. VI-D run: a finger's link landed on a
+  neighbour 57 mm from the grasp's middle, 17 mm beyond the pad's face.)
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
@@ -33,7 +35,11 @@ from planning.gn.config import GraspNetworkConfig
 from planning.gn.heightmap import Heightmap
 from planning.gn.network import GraspPrediction, PredictionFromScores
 from planning.policies.base import WorkspaceBounds
-from planning.policies.oracle import PAD_HALF_LENGTH, PAD_THICKNESS, FingersClearWalls
+from planning.policies.oracle import (
+    FINGER_OUTER_BEYOND_PAD,
+    PAD_HALF_LENGTH,
+    FingersClearWalls,
+)
 
 # A detection overlaps the pads' closing region when at least this many of its heightmap cells
 # lie in it (a neighbour's edge grazing the region is not counted).
@@ -86,10 +92,11 @@ def ClosingRegionKernel(theta: float, opening: float, pixel_size: float,
     return ((along <= opening / 2) & (across <= half_width)).astype(np.float32)
 
 
-def PadFootprintKernel(theta: float, opening: float, pixel_size: float) -> np.ndarray:
-    """(K, K) float32, 1 on the cells under the two pads open by ``opening`` across
-    ``theta``: from each gripping face a pad's thickness outwards, a pad's length across."""
-    reach = opening / 2 + PAD_THICKNESS
+def FingerFootprintKernel(theta: float, opening: float, pixel_size: float) -> np.ndarray:
+    """(K, K) float32, 1 on the cells under the two fingers open by ``opening`` across
+    ``theta``: from each gripping face FINGER_OUTER_BEYOND_PAD outwards, a pad's length
+    across."""
+    reach = opening / 2 + FINGER_OUTER_BEYOND_PAD
     half = int(np.ceil(np.hypot(reach, PAD_HALF_LENGTH) / pixel_size))
     offsets = np.arange(-half, half + 1) * pixel_size
     dx, dy = offsets[None, :], offsets[:, None]  # Columns along x, rows along y.
@@ -99,12 +106,13 @@ def PadFootprintKernel(theta: float, opening: float, pixel_size: float) -> np.nd
             & (across <= PAD_HALF_LENGTH)).astype(np.float32)
 
 
-def PadLandingMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
-    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], land where fewer than
-    OVERLAP_CELLS cells of any detection lie under them (a grazed edge is not counted)."""
+def FingerLandingMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
+    """(R, S, S) bool: the fingers, open by ``opening`` across angles[k], land where fewer
+    than OVERLAP_CELLS cells of any detection lie under them (a grazed edge is not
+    counted)."""
     occupied = (heightmap.instances >= 0).astype(np.float32)
     return np.stack([
-        cv2.filter2D(occupied, -1, PadFootprintKernel(float(theta), opening,
+        cv2.filter2D(occupied, -1, FingerFootprintKernel(float(theta), opening,
                                                       heightmap.pixel_size),
                      borderType=cv2.BORDER_CONSTANT) < OVERLAP_CELLS - 0.5
         for theta in angles])

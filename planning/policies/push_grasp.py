@@ -18,8 +18,8 @@
 "Best" in step 1 is over the grasps the station can make (planning/gn/grasp_mask.py): the
 open fingers clear the tray walls, which the heightmap does not show; a grasp that failed
 on the unchanged scene is not repeated; (``single_piece_grasps``) the pads close over
-exactly one detected piece; and (``clear_pad_landing``) the open pads land on free floor, not
-on a piece. With none left, the policy pushes.
+exactly one detected piece; and (``clear_finger_landing``) the open fingers land on free
+floor, not on a piece. With none left, the policy pushes.
 """
 
 from typing import Protocol
@@ -32,7 +32,7 @@ from planning.gn.grasp_mask import (
     BestAllowedGrasp,
     ClassClosedOver,
     ExclusionMask,
-    PadLandingMask,
+    FingerLandingMask,
     SinglePieceMask,
     WallClearMask,
 )
@@ -109,7 +109,7 @@ class PushGraspPolicy:
                   observation: Observation) -> GraspPrediction | None:
         """The network's best grasp that clears the walls, has not failed on this scene,
         (with ``single_piece_grasps``) closes over exactly one piece and (with
-        ``clear_pad_landing``) lands its pads on free floor."""
+        ``clear_finger_landing``) lands its fingers on free floor."""
         angles = RotationAngles(self._network.config)
         allowed = WallClearMask(heightmap, angles, observation.workspace,
                                 self._motion.pregrasp_opening)
@@ -118,8 +118,8 @@ class PushGraspPolicy:
                                  self._config.failed_grasp_exclusion_angle)
         if self._config.single_piece_grasps:
             allowed &= SinglePieceMask(heightmap, angles, self._motion.pregrasp_opening)
-        if self._config.clear_pad_landing:
-            allowed &= PadLandingMask(heightmap, angles, self._motion.pregrasp_opening)
+        if self._config.clear_finger_landing:
+            allowed &= FingerLandingMask(heightmap, angles, self._motion.pregrasp_opening)
         return BestAllowedGrasp(prediction, allowed, heightmap, self._network.config)
 
     def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
