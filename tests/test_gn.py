@@ -440,6 +440,13 @@ def test_baseline_needs_room_for_the_pads():
     # The same pieces end to end, 25 mm apart: the pads close beside them, on free floor.
     in_line = [(300, 236, 333, 243, "Cu"), (354, 236, 387, 243, "Cu")]
     assert isinstance(policy(SceneObservation(in_line), np.random.default_rng(0)), GraspAction)
+    # A parallel neighbour 50-58 mm away lies beyond the pads but under a finger's link (each
+    # finger reaches 18 mm beyond its pad's face): a push. At 62-71 mm the fingers clear it.
+    under_link = [(300, 236, 333, 243, "Cu"), (300, 280, 333, 287, "Cu")]
+    assert isinstance(policy(SceneObservation(under_link), np.random.default_rng(0)),
+                      PushAction)
+    beyond = [(300, 236, 333, 243, "Cu"), (300, 290, 333, 297, "Cu")]
+    assert isinstance(policy(SceneObservation(beyond), np.random.default_rng(0)), GraspAction)
     # A piece wider than the open pads (90 mm square) is never grasped.
     wide = [(283, 203, 356, 276, "Cu")]
     assert isinstance(policy(SceneObservation(wide), np.random.default_rng(0)), PushAction)

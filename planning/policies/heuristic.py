@@ -11,7 +11,11 @@ import numpy as np
 
 from planning.actions import Action, GraspAction, PushAction
 from planning.policies.base import Observation
-from planning.policies.oracle import PAD_HALF_LENGTH, PAD_THICKNESS, FingersClearWalls
+from planning.policies.oracle import (
+    FINGER_OUTER_BEYOND_PAD,
+    PAD_HALF_LENGTH,
+    FingersClearWalls,
+)
 from planning.policies.piece_geometry import (
     LocalMajorAxisAngle,
     NearestOtherDistances,
@@ -76,11 +80,13 @@ class HeuristicPolicy:
                       theta: float, observation: Observation) -> bool:
         """Whether pads closing across theta at center land on free floor inside the tray.
 
-        No other piece may lie in the open pads' swept path, the piece must lie under the
-        closing line (a bent piece's centroid may be off it) and fit between the open pads.
+        No other piece may lie under the open fingers or between them (each finger, pad and
+        link, reaches FINGER_OUTER_BEYOND_PAD beyond its gripping face, and lands on what
+        lies there), the piece must lie under the closing line (a bent piece's centroid may
+        be off it) and fit between the open pads.
         """
         opening = self._motion.pregrasp_opening
-        swept_half_length = opening / 2 + PAD_THICKNESS
+        swept_half_length = opening / 2 + FINGER_OUTER_BEYOND_PAD
         if PointsInRectangle(others_xy, center, theta, swept_half_length,
                              PAD_HALF_LENGTH + PAD_END_MARGIN).any():
             return False

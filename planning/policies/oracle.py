@@ -161,14 +161,16 @@ class OraclePolicy:
                  observation: Observation, opening: float, criteria: GraspCriteria) -> bool:
         """Whether pads closing across theta at point meet one straight, narrow section.
 
-        What lies in the pads' swept path must be one contiguous section around the grasp
-        point (no second arm of a bent piece, no fin, no neighbour for a pad to close on),
+        What lies in the pads' swept path and under the open fingers (each finger, pad and
+        link, reaches FINGER_OUTER_BEYOND_PAD beyond its gripping face and lands on what lies
+        there) must be one contiguous section around the grasp point (no second arm of a
+        bent piece, no fin, no neighbour for a pad to close or a finger to land on),
         narrower than the criteria's half width on each side, and (if the criteria check
         bends) straight along the pads: the inside of a bend would wedge a pad.
         """
         closing = np.array([np.cos(theta), np.sin(theta)])
         along = np.array([-closing[1], closing[0]])
-        swept = PointsInRectangle(all_xy, point, theta, opening / 2 + PAD_THICKNESS,
+        swept = PointsInRectangle(all_xy, point, theta, opening / 2 + FINGER_OUTER_BEYOND_PAD,
                                   PAD_HALF_LENGTH + 0.003)
         offsets = (all_xy[swept] - point) @ closing
         if not _IsOneSection(offsets, maximum_half_width=criteria.maximum_section_half_width):
