@@ -17,11 +17,12 @@ allowed:
   the wrong bin; closing on none is a miss; a piece only in the region's side is pinched by
   the pads' ends.
 - FingerLandingMask: the open fingers' own footprints (each finger, pad and link, reaches
-  FINGER_OUTER_BEYOND_PAD beyond its gripping face, a pad's length across) land on free
-  floor. The fingertips descend to the floor, so a finger over any piece, a neighbour or the
-  grasped piece's own end, lands on it: a collision, or a piece pressed away before the pads
-  close. (The first grasp of seed 0 in the Sec. VI-D run: a finger's link landed on a
-  neighbour 57 mm from the grasp's middle, 17 mm beyond the pad's face.)
+  FINGER_OUTER_BEYOND_PAD beyond its gripping face, a pad's length across, and a cell's
+  margin around) land on free floor. The fingertips descend to the floor, so a finger over
+  any piece, a neighbour or the grasped piece's own end, lands on it: a collision, or a
+  piece pressed away before the pads close. (The first grasp of seed 0 in the Sec. VI-D
+  run: a finger's link landed on a neighbour 57 mm from the grasp's middle, 17 mm beyond
+  the pad's face.)
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
@@ -47,6 +48,11 @@ OVERLAP_CELLS = 3
 # The strip on each side of the closing axis, m, where the pads' middles meet: the piece a
 # grasp closes over must reach into it (a third of the pads' half length).
 CENTRAL_HALF_WIDTH = 0.004
+# The open fingers' footprint is widened by this on every side, m (one heightmap cell: the
+# grasp point and the pieces' edges are both known to a cell). Under it, a single cell of a
+# piece is a finger on the piece: in the Sec. VI-D run two cells of a neighbour's edge there
+# were a collision.
+FINGER_LANDING_MARGIN = 0.002
 
 
 def _CellCenters(heightmap: Heightmap) -> tuple[np.ndarray, np.ndarray]:
@@ -95,26 +101,26 @@ def ClosingRegionKernel(theta: float, opening: float, pixel_size: float,
 def FingerFootprintKernel(theta: float, opening: float, pixel_size: float) -> np.ndarray:
     """(K, K) float32, 1 on the cells under the two fingers open by ``opening`` across
     ``theta``: from each gripping face FINGER_OUTER_BEYOND_PAD outwards, a pad's length
-    across."""
-    reach = opening / 2 + FINGER_OUTER_BEYOND_PAD
-    half = int(np.ceil(np.hypot(reach, PAD_HALF_LENGTH) / pixel_size))
+    across, widened by FINGER_LANDING_MARGIN outwards and across."""
+    reach = opening / 2 + FINGER_OUTER_BEYOND_PAD + FINGER_LANDING_MARGIN
+    half_width = PAD_HALF_LENGTH + FINGER_LANDING_MARGIN
+    half = int(np.ceil(np.hypot(reach, half_width) / pixel_size))
     offsets = np.arange(-half, half + 1) * pixel_size
     dx, dy = offsets[None, :], offsets[:, None]  # Columns along x, rows along y.
     along = np.abs(dx * np.cos(theta) + dy * np.sin(theta))
     across = np.abs(-dx * np.sin(theta) + dy * np.cos(theta))
     return ((along > opening / 2) & (along <= reach)
-            & (across <= PAD_HALF_LENGTH)).astype(np.float32)
+            & (across <= half_width)).astype(np.float32)
 
 
 def FingerLandingMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
-    """(R, S, S) bool: the fingers, open by ``opening`` across angles[k], land where fewer
-    than OVERLAP_CELLS cells of any detection lie under them (a grazed edge is not
-    counted)."""
+    """(R, S, S) bool: the fingers, open by ``opening`` across angles[k], land where no cell
+    of any detection lies under them (FingerFootprintKernel)."""
     occupied = (heightmap.instances >= 0).astype(np.float32)
     return np.stack([
         cv2.filter2D(occupied, -1, FingerFootprintKernel(float(theta), opening,
-                                                      heightmap.pixel_size),
-                     borderType=cv2.BORDER_CONSTANT) < OVERLAP_CELLS - 0.5
+                                                         heightmap.pixel_size),
+                     borderType=cv2.BORDER_CONSTANT) < 0.5
         for theta in angles])
 
 
