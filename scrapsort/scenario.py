@@ -197,7 +197,9 @@ class PushGraspConfig:
     # Take only grasps whose open fingers land on free floor (grasp_mask.FingerLandingMask):
     # the fingertips descend to the floor, and a finger landing on a piece (a neighbour, or
     # the grasped piece's own end) collides with it or presses it away. With none left, push.
-    clear_finger_landing: bool = True
+    # Off by default: with the shipped network it turned collisions into misses and took
+    # more actions to sort fewer pieces (README, Sec. VI-D).
+    clear_finger_landing: bool = False
 
 
 @dataclasses.dataclass

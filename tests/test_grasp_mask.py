@@ -198,8 +198,8 @@ def test_finger_landing_mask_keeps_the_fingers_off_neighbours_and_the_pieces_own
     observation = SceneObservation([CU_PIECE, under_link])
     network = StubNetwork(0.95, center, theta=np.pi / 2)
     rng = np.random.default_rng(0)
-    assert isinstance(PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(
-        observation, rng), PushAction)
-    unmasked = PushGraspPolicy(network, PushGraspConfig(clear_finger_landing=False),
-                               MotionConfig())(observation, rng)
+    masked = PushGraspConfig(clear_finger_landing=True)
+    assert isinstance(PushGraspPolicy(network, masked, MotionConfig())(observation, rng),
+                      PushAction)
+    unmasked = PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(observation, rng)
     assert isinstance(unmasked, GraspAction) and unmasked.theta == np.pi / 2

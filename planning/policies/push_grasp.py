@@ -18,8 +18,8 @@
 "Best" in step 1 is over the grasps the station can make (planning/gn/grasp_mask.py): the
 open fingers clear the tray walls, which the heightmap does not show; a grasp that failed
 on the unchanged scene is not repeated; (``single_piece_grasps``) the pads close over
-exactly one detected piece; and (``clear_finger_landing``) the open fingers land on free
-floor, not on a piece. With none left, the policy pushes.
+exactly one detected piece; and (``clear_finger_landing``, off by default) the open fingers
+land on free floor, not on a piece. With none left, the policy pushes.
 """
 
 from typing import Protocol
