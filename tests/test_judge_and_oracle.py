@@ -13,7 +13,13 @@ from planning.actions import GraspAction, Outcome, PushAction
 from planning.judge import JudgeAction, Region, TrackedPiece, WorkspaceRegions
 from planning.motion import ClosingAxisAngle, MotionBuilder, TopDownGripperPose
 from planning.policies.base import Observation, WorkspaceBounds
-from planning.policies.oracle import BRUSH_HALF_WIDTH, OraclePolicy
+from planning.policies.oracle import (
+    BRUSH_HALF_THICKNESS,
+    BRUSH_HALF_WIDTH,
+    FitSweepInsideTray,
+    OraclePolicy,
+)
+from planning.policies.piece_geometry import PointsInRectangle
 from scrapsort.scenario import MotionConfig, OracleConfig
 
 PIECES = [TrackedPiece("a", "Cu", 1), TrackedPiece("b", "CuAl", 2)]
@@ -168,16 +174,41 @@ def test_oracle_sees_nothing_in_an_empty_tray():
 
 def test_oracle_does_not_repeat_a_push_that_moved_nothing():
     policy = OraclePolicy(OracleConfig(), MotionConfig())
-    # Three touching pieces wedged in the tray's (+x, -y) corner: no push fits inside the tray.
-    wedged = _Observation([(470, 395, 500, 402), (470, 403, 500, 410), (470, 411, 500, 418)])
+    # Three touching pieces against the tray's +x wall: no push fits behind them.
+    by_wall = _Observation([(470, 230, 500, 237), (470, 238, 500, 245), (470, 246, 500, 253)])
     pushes = []
     for stuck in range(3):
-        observation = dataclasses.replace(wedged, pushes_without_effect=stuck)
+        observation = dataclasses.replace(by_wall, pushes_without_effect=stuck)
         chosen = {policy(observation, np.random.default_rng(seed)) for seed in range(4)}
         assert len(chosen) == 1 and isinstance(next(iter(chosen)), PushAction)
         pushes.append(chosen.pop())
     assert len(set(pushes)) == 3  # Each push that moved nothing is followed by another one.
-    for push in pushes:  # The brush comes down inside the tray, not on a wall.
+    for push in pushes:
+        # The brush comes down inside the tray and ends its sweep there, clear of the walls:
+        # on a wall it is knocked out of the pads, and run into one it turns in them (the
+        # default episode at 0e3b064 lost its brush so).
         direction = np.array([np.cos(push.theta), np.sin(push.theta)])
-        run_up = np.array([push.x, push.y]) - MotionConfig().push_run_up * direction
-        assert WORKSPACE.Contains(run_up, margin=BRUSH_HALF_WIDTH)[0]
+        start = np.array([push.x, push.y])
+        run_up = start - MotionConfig().push_run_up * direction
+        end = start + MotionConfig().push_length * direction
+        assert not FitSweepInsideTray(run_up, end, push.theta, WORKSPACE).any()
+
+
+def test_oracle_sweeps_a_cluster_out_of_a_corner_without_touching_the_walls():
+    policy = OraclePolicy(OracleConfig(), MotionConfig())
+    # Three touching pieces wedged in the tray's (+x, -y) corner: no push fits behind them,
+    # and the pads have no room. A push shifted clear of the walls still sweeps them.
+    wedged = [(470, 395, 500, 402), (470, 403, 500, 410), (470, 411, 500, 418)]
+    observation = _Observation(wedged)
+    push = policy(observation, np.random.default_rng(0))
+    assert isinstance(push, PushAction)
+    direction = np.array([np.cos(push.theta), np.sin(push.theta)])
+    start = np.array([push.x, push.y])
+    run_up = start - MotionConfig().push_run_up * direction
+    end = start + MotionConfig().push_length * direction
+    assert not FitSweepInsideTray(run_up, end, push.theta, WORKSPACE).any()
+    v, u = np.nonzero(np.any([detection.mask for detection in observation.detections], axis=0))
+    pieces_xy = CAMERA.PixelsToWorld(u, v, np.full(len(u), 0.765))[:, :2]
+    length = MotionConfig().push_length
+    assert PointsInRectangle(pieces_xy, (start + end) / 2, push.theta,
+                             length / 2 + BRUSH_HALF_THICKNESS, BRUSH_HALF_WIDTH).any()

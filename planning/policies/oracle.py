@@ -53,6 +53,29 @@ def FingersClearWalls(xy, theta: float, opening: float, workspace: WorkspaceBoun
     return (offset[..., 0] + reach_x <= limit) & (offset[..., 1] + reach_y <= limit)
 
 
+# Gap kept between the brush block's footprint and the tray's inner walls over a sweep, m.
+BRUSH_WALL_CLEARANCE = 0.005
+
+
+def FitSweepInsideTray(run_up: np.ndarray, end: np.ndarray, theta: float,
+                       workspace: WorkspaceBounds) -> np.ndarray | None:
+    """The shift (x, y) that brings a sweep from ``run_up`` to ``end`` along ``theta`` inside
+    the tray, the brush block's footprint (30 mm along the sweep, 100 mm across, turned by
+    theta) BRUSH_WALL_CLEARANCE clear of the walls from landing to end; zero if it is inside
+    already, None if no shift fits it (a sweep longer than the room it has)."""
+    cos, sin = abs(np.cos(theta)), abs(np.sin(theta))
+    reach = np.array([BRUSH_HALF_THICKNESS * cos + BRUSH_HALF_WIDTH * sin,
+                      BRUSH_HALF_THICKNESS * sin + BRUSH_HALF_WIDTH * cos])
+    center = np.asarray(workspace.center, float)
+    low = center - workspace.half_width + reach + BRUSH_WALL_CLEARANCE
+    high = center + workspace.half_width - reach - BRUSH_WALL_CLEARANCE
+    first, last = np.minimum(run_up, end), np.maximum(run_up, end)
+    if np.any(last - first > high - low):
+        return None
+    shift = np.maximum(low - first, 0.0) - np.maximum(last - high, 0.0)
+    return np.where(np.abs(shift) < 1e-9, 0.0, shift)  # A rounding error is no shift.
+
+
 @dataclasses.dataclass(frozen=True)
 class GraspCriteria:
     """How demanding a grasp check is: the widest section, and whether bends are refused."""
@@ -188,47 +211,70 @@ class OraclePolicy:
         return bool(FingersClearWalls(point, theta, opening, observation.workspace))
 
     def _Push(self, pieces: list[SeenPiece], observation: Observation,
-              rng: np.random.Generator) -> PushAction:
+              rng: np.random.Generator) -> PushAction | None:
         """Sweep through the largest cluster from a free start point, towards the tray.
 
         After pushes that moved nothing (a cluster wedged in a corner), the next cluster in
-        size order is pushed, or the next of the pushes that reach past the tray, so the
-        oracle does not repeat a push that failed.
+        size order is pushed, or the next of the fallback pushes, so the oracle does not
+        repeat a push that failed. A cluster with no push whose brush stays clear of the
+        walls gives way to the next; None if no cluster has one.
         """
         clusters = ClusterPieces(pieces, link_distance=self._oracle.isolation_clearance)
         stuck = observation.pushes_without_effect
-        cluster = clusters[stuck % len(clusters)]
-        cluster_xy = np.vstack([pieces[i].xy for i in cluster])
         all_xy = np.vstack([piece.xy for piece in pieces])
+        for offset in range(len(clusters)):
+            cluster = clusters[(stuck + offset) % len(clusters)]
+            cluster_xy = np.vstack([pieces[i].xy for i in cluster])
+            valid, fallback = self._ClusterPushes(cluster_xy, all_xy, observation.workspace)
+            if valid:
+                return valid[int(rng.integers(len(valid)))]
+            if fallback:
+                # Unshifted ones first, then those ending nearest the tray's middle; after
+                # pushes that moved nothing, the next in turn (the scene is as it was, so the
+                # failed one is not redone).
+                ranked = sorted(fallback, key=lambda item: (-item[0], -item[1]))
+                return ranked[stuck % len(ranked)][2]
+        return None
+
+    def _ClusterPushes(self, cluster_xy: np.ndarray, all_xy: np.ndarray,
+                       workspace: WorkspaceBounds) -> tuple[list, list]:
+        """The pushes at a cluster, in 24 directions, whose brush comes down inside the tray
+        and ends its sweep there, clear of the walls (FitSweepInsideTray: landing on a wall
+        knocks the brush out of the pads, and a sweep run into a wall turns it in them).
+
+        Returns the valid pushes (from just behind the cluster, the brush landing on free
+        floor, the sweep 1 cm short of the walls' margin) and the fallbacks as (unshifted,
+        minus the end's distance to the tray's middle, push): those whose brush lands on a
+        piece, and those shifted clear of a wall the cluster lies against (it has no room
+        behind it there).
+        """
         center = cluster_xy.mean(axis=0)
-        workspace = observation.workspace
         length = self._motion.push_length
         valid, fallback = [], []
         for angle in np.linspace(0, 2 * np.pi, 24, endpoint=False):
             direction = np.array([np.cos(angle), np.sin(angle)])
             behind = float(np.max((center - cluster_xy) @ direction))
             start = center - (behind + BRUSH_HALF_THICKNESS + 0.008) * direction
-            end = start + length * direction
             run_up = start - self._motion.push_run_up * direction
-            inside = (workspace.Contains(run_up, margin=BRUSH_HALF_WIDTH)[0]
-                      and workspace.Contains(end, margin=BRUSH_HALF_WIDTH + 0.01)[0])
+            shift = FitSweepInsideTray(run_up, start + length * direction, angle, workspace)
+            if shift is None:
+                continue
+            start, run_up = start + shift, run_up + shift
+            end = start + length * direction
+            unshifted = not shift.any()
             landing = PointsInRectangle(all_xy, run_up, angle, BRUSH_HALF_THICKNESS + 0.005,
                                         BRUSH_HALF_WIDTH + 0.005)
             push = PushAction(x=float(start[0]), y=float(start[1]), theta=float(angle))
-            if inside and not landing.any():
+            # The swept area (the block from its start to the sweep's end) must reach the
+            # cluster: a shift can take the sweep off it.
+            swept = PointsInRectangle(cluster_xy, (start + end) / 2, angle,
+                                      length / 2 + BRUSH_HALF_THICKNESS, BRUSH_HALF_WIDTH)
+            if not swept.any():
+                continue
+            if (unshifted and not landing.any()
+                    and workspace.Contains(end, margin=BRUSH_HALF_WIDTH + 0.01)[0]):
                 valid.append(push)
-            elif not landing.any() and workspace.Contains(run_up, margin=BRUSH_HALF_WIDTH)[0]:
-                # The sweep may run past the tray, but the brush comes down inside it: landing
-                # on a wall knocks the brush out of the pads.
+            else:
                 toward_center = -np.linalg.norm(end - np.array(workspace.center))
-                fallback.append((toward_center, push))
-        if valid:
-            return valid[int(rng.integers(len(valid)))]
-        if fallback:
-            # The push ending nearest the tray's middle; after pushes that moved nothing, the
-            # next nearest in turn (the scene is as it was, so the failed one is not redone).
-            ranked = sorted(fallback, key=lambda item: -item[0])
-            return ranked[stuck % len(ranked)][1]
-        direction = np.array(workspace.center) - center
-        angle = float(np.arctan2(direction[1], direction[0]))
-        return PushAction(x=float(center[0]), y=float(center[1]), theta=angle)
+                fallback.append((unshifted, toward_center, push))
+        return valid, fallback
