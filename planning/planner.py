@@ -222,8 +222,8 @@ class Planner(LeafSystem):
                    "forces_by_body": tuple(sorted(by_body.items()))}
         reach = plan.phases.get(REACH_PHASE[_ActionType(state.action)])
         if reach is None or time <= reach[1]:
-            X_WT = poses[self._tcp_body_index].multiply(self._X_BT)
-            error = float(np.linalg.norm(X_WT.translation() - plan.PoseAt(time).translation()))
+            error = float(np.linalg.norm(self._TcpPose(poses).translation()
+                                         - plan.PoseAt(time).translation()))
             updates["tracking_error"] = max(state.tracking_error, error)
         close = plan.phases.get("close")
         if close is not None and time < close[0]:
@@ -282,8 +282,8 @@ class Planner(LeafSystem):
         elapsed = time - state.mode_start_time
         speed = MaximumPieceSpeed(self._body_velocities.Eval(context), self._pieces)
         poses = self._body_poses.Eval(context)
-        X_WT = poses[self._tcp_body_index].multiply(self._X_BT)
-        arm_error = float(np.linalg.norm(X_WT.translation() - state.X_WT_hold.translation()))
+        arm_error = float(np.linalg.norm(self._TcpPose(poses).translation()
+                                         - state.X_WT_hold.translation()))
         # The arm may still be catching up with the end of its plan (it lags at its joint
         # speed limit on the fast moves): it has to arrive too.
         arrived = arm_error <= ARM_STUCK_ERROR
@@ -325,6 +325,10 @@ class Planner(LeafSystem):
             X_FPieces_lift=(), slip=None,
             forces_by_body=(), tracking_error=0.0,
         )
+
+    def _TcpPose(self, poses) -> RigidTransform:
+        """X_WT: where the tcp is, from the plant's body poses."""
+        return poses[self._tcp_body_index].multiply(self._X_BT)
 
     def _HeldPieces(self, poses) -> tuple[str, ...]:
         """The pieces in the air (above the held height), by name."""

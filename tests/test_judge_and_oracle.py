@@ -172,6 +172,14 @@ def test_oracle_sees_nothing_in_an_empty_tray():
     assert policy(_Observation([]), np.random.default_rng(0)) is None
 
 
+def _RunUpAndEnd(push: PushAction) -> tuple[np.ndarray, np.ndarray]:
+    """Where the push's brush lands and where its sweep ends, world (x, y)."""
+    direction = np.array([np.cos(push.theta), np.sin(push.theta)])
+    start = np.array([push.x, push.y])
+    return (start - MotionConfig().push_run_up * direction,
+            start + MotionConfig().push_length * direction)
+
+
 def test_oracle_does_not_repeat_a_push_that_moved_nothing():
     policy = OraclePolicy(OracleConfig(), MotionConfig())
     # Three touching pieces against the tray's +x wall: no push fits behind them.
@@ -187,11 +195,7 @@ def test_oracle_does_not_repeat_a_push_that_moved_nothing():
         # The brush comes down inside the tray and ends its sweep there, clear of the walls:
         # on a wall it is knocked out of the pads, and run into one it turns in them (the
         # default episode at 0e3b064 lost its brush so).
-        direction = np.array([np.cos(push.theta), np.sin(push.theta)])
-        start = np.array([push.x, push.y])
-        run_up = start - MotionConfig().push_run_up * direction
-        end = start + MotionConfig().push_length * direction
-        assert not FitSweepInsideTray(run_up, end, push.theta, WORKSPACE).any()
+        assert not FitSweepInsideTray(*_RunUpAndEnd(push), push.theta, WORKSPACE).any()
 
 
 def test_oracle_sweeps_a_cluster_out_of_a_corner_without_touching_the_walls():
@@ -202,11 +206,9 @@ def test_oracle_sweeps_a_cluster_out_of_a_corner_without_touching_the_walls():
     observation = _Observation(wedged)
     push = policy(observation, np.random.default_rng(0))
     assert isinstance(push, PushAction)
-    direction = np.array([np.cos(push.theta), np.sin(push.theta)])
-    start = np.array([push.x, push.y])
-    run_up = start - MotionConfig().push_run_up * direction
-    end = start + MotionConfig().push_length * direction
+    run_up, end = _RunUpAndEnd(push)
     assert not FitSweepInsideTray(run_up, end, push.theta, WORKSPACE).any()
+    start = np.array([push.x, push.y])
     v, u = np.nonzero(np.any([detection.mask for detection in observation.detections], axis=0))
     pieces_xy = CAMERA.PixelsToWorld(u, v, np.full(len(u), 0.765))[:, :2]
     length = MotionConfig().push_length

@@ -86,15 +86,23 @@ def ExclusionMask(heightmap: Heightmap, angles: np.ndarray,
     return allowed
 
 
+def _KernelAxes(theta: float, reach: float, half_width: float,
+                pixel_size: float) -> tuple[np.ndarray, np.ndarray]:
+    """(K, K) distances of a square kernel's cells from its middle, along the closing axis
+    at ``theta`` and across it; the kernel reaches a rectangle ``reach`` along by
+    ``half_width`` across, at any angle."""
+    half = int(np.ceil(np.hypot(reach, half_width) / pixel_size))
+    offsets = np.arange(-half, half + 1) * pixel_size
+    dx, dy = offsets[None, :], offsets[:, None]  # Columns along x, rows along y.
+    return (np.abs(dx * np.cos(theta) + dy * np.sin(theta)),
+            np.abs(-dx * np.sin(theta) + dy * np.cos(theta)))
+
+
 def ClosingRegionKernel(theta: float, opening: float, pixel_size: float,
                         half_width: float = PAD_HALF_LENGTH) -> np.ndarray:
     """(K, K) float32, 1 on the cells between pads open by ``opening`` across ``theta``,
     within ``half_width`` of the closing axis (the pads' half length: the whole region)."""
-    half = int(np.ceil(np.hypot(opening / 2, PAD_HALF_LENGTH) / pixel_size))
-    offsets = np.arange(-half, half + 1) * pixel_size
-    dx, dy = offsets[None, :], offsets[:, None]  # Columns along x, rows along y.
-    along = np.abs(dx * np.cos(theta) + dy * np.sin(theta))
-    across = np.abs(-dx * np.sin(theta) + dy * np.cos(theta))
+    along, across = _KernelAxes(theta, opening / 2, PAD_HALF_LENGTH, pixel_size)
     return ((along <= opening / 2) & (across <= half_width)).astype(np.float32)
 
 
@@ -104,11 +112,7 @@ def FingerFootprintKernel(theta: float, opening: float, pixel_size: float) -> np
     across, widened by FINGER_LANDING_MARGIN outwards and across."""
     reach = opening / 2 + FINGER_OUTER_BEYOND_PAD + FINGER_LANDING_MARGIN
     half_width = PAD_HALF_LENGTH + FINGER_LANDING_MARGIN
-    half = int(np.ceil(np.hypot(reach, half_width) / pixel_size))
-    offsets = np.arange(-half, half + 1) * pixel_size
-    dx, dy = offsets[None, :], offsets[:, None]  # Columns along x, rows along y.
-    along = np.abs(dx * np.cos(theta) + dy * np.sin(theta))
-    across = np.abs(-dx * np.sin(theta) + dy * np.cos(theta))
+    along, across = _KernelAxes(theta, reach, half_width, pixel_size)
     return ((along > opening / 2) & (along <= reach)
             & (across <= half_width)).astype(np.float32)
 
