@@ -9,7 +9,12 @@ import pytest
 import torch
 import yaml
 
-from perception.datasets.coco import LoadCocoSplit
+from perception.datasets.coco import (
+    DatasetError,
+    HoldOutValidation,
+    LoadCocoSplit,
+    ValidationCount,
+)
 from perception.datasets.generate import GenerateDataset
 from perception.maskrcnn.checkpoint import CheckpointError, LoadCheckpoint, SaveCheckpoint
 from perception.maskrcnn.config import CONFIGS
@@ -53,6 +58,12 @@ def test_tiny_model_overfits_and_finds_a_known_piece(dataset, trained):
 
     predictor = MaskRcnnPredictor.Load(out / "last.pt", expected_classes=("Cu", "CuAl"))
     train = LoadCocoSplit(dataset, "train")
+    # The best epoch is chosen on the training split's last image, held out; the test split
+    # stays unseen.
+    train_ids = sorted(labeled.image_id for labeled in train.images)
+    test_ids = {labeled.image_id for labeled in LoadCocoSplit(dataset, "test").images}
+    assert status["arguments"]["validation_image_ids"] == train_ids[-1:]
+    assert not test_ids & set(status["arguments"]["validation_image_ids"])
     found = 0
     for labeled in train.images:
         detections = predictor.Predict(labeled.LoadRgb())
@@ -62,6 +73,23 @@ def test_tiny_model_overfits_and_finds_a_known_piece(dataset, trained):
             best = max(ious, default=(0.0, None))
             found += int(best[0] >= 0.5 and best[1] == instance.piece_class)
     assert found >= 2, f"{found} training pieces found with the right class"
+
+
+def test_validation_is_held_out_of_the_training_split(dataset):
+    train = LoadCocoSplit(dataset, "train")
+    fit, validation = HoldOutValidation(train)
+    assert [i.image_id for i in fit.images + validation.images] == sorted(
+        i.image_id for i in train.images)
+    assert len(validation.images) == ValidationCount(len(train.images)) == 1
+    # Its COCO dict (what the mask mAP is scored against) holds its own image only.
+    ids = {i.image_id for i in validation.images}
+    assert {r["id"] for r in validation.coco["images"]} == ids
+    assert {a["image_id"] for a in validation.coco["annotations"]} == ids
+    assert len(validation.coco["annotations"]) == len(validation.images[0].instances)
+    assert ValidationCount(100) == 20
+    one = dataclasses.replace(train, images=train.images[:1])
+    with pytest.raises(DatasetError, match="at least 2"):
+        HoldOutValidation(one)
 
 
 def test_a_resumed_run_equals_an_uninterrupted_one(dataset, tmp_path):

@@ -21,6 +21,12 @@ MANIFEST_FILE_NAME = "dataset.json"
 MANIFEST_FORMAT = "scrapsort-dataset"
 MANIFEST_VERSION = 1
 SPLITS = ("train", "test")
+# A split of its own to choose a model by, where a dataset has one (a labeling job's).
+VALIDATION_SPLIT = "validation"
+# Share of a training split's images held out to choose a model by (the best epoch, for Mask
+# R-CNN), at least one image: a model is never chosen by its score on the test split it is
+# then reported on.
+VALIDATION_FRACTION = 0.2
 
 
 class DatasetError(UserInputError):
@@ -111,6 +117,37 @@ class CocoSplit:
     images: tuple[LabeledImage, ...]
     # The file's COCO dict as read (what pycocotools' COCOeval takes as ground truth).
     coco: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+
+def ValidationCount(images: int) -> int:
+    """How many of a training split's ``images`` are held out for validation."""
+    return max(1, round(VALIDATION_FRACTION * images))
+
+
+def HoldOutValidation(train: CocoSplit) -> tuple[CocoSplit, CocoSplit]:
+    """Splits a training split into the images to fit on and the validation images.
+
+    The validation images are the last ``ValidationCount`` by image id (a generated dataset's
+    images are independent draws, so the last ones are as random as any). DatasetError if
+    fewer than two images leave nothing to fit on.
+    """
+    if len(train.images) < 2:
+        raise DatasetError(
+            f"{train.path}: {len(train.images)} training image(s); at least 2 are needed, one "
+            "to fit on and one held out to validate on")
+    ordered = sorted(train.images, key=lambda labeled: labeled.image_id)
+    count = ValidationCount(len(ordered))
+    return _SubSplit(train, ordered[:-count]), _SubSplit(train, ordered[-count:])
+
+
+def _SubSplit(split: CocoSplit, images: list[LabeledImage]) -> CocoSplit:
+    """The part of ``split`` with ``images``, its COCO dict cut to match."""
+    ids = {labeled.image_id for labeled in images}
+    coco = {**split.coco,
+            "images": [r for r in split.coco.get("images", []) if r.get("id") in ids],
+            "annotations": [a for a in split.coco.get("annotations", [])
+                            if a.get("image_id") in ids]}
+    return CocoSplit(path=split.path, classes=split.classes, images=tuple(images), coco=coco)
 
 
 def ReadManifest(dataset_dir: pathlib.Path) -> dict:

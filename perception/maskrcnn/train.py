@@ -6,8 +6,9 @@ epoch with the best validation score, for inference), ``curve.csv`` and ``curve.
 Augmentation: quarter turns and flips of the top-down view, brightness, contrast,
 saturation and per-channel gain (colour cast) jitter. Schedule: AdamW, linear warm-up,
 cosine decay to zero at the last epoch.
-Validation each epoch on the dataset's test split: per-class precision and recall (mask IoU
->= 0.5) and COCO mask mAP.
+Validation each epoch on images held out of the training split (or on the dataset's
+validation split, where it has one), never on the test split, which stays unseen until the
+model is evaluated: per-class precision and recall (mask IoU >= 0.5) and COCO mask mAP.
 """
 
 import dataclasses
@@ -22,7 +23,14 @@ import numpy as np
 import torch
 from torchvision.ops import masks_to_boxes
 
-from perception.datasets.coco import CocoSplit, LoadCocoSplit, ReadManifest, WriteJsonAtomically
+from perception.datasets.coco import (
+    VALIDATION_SPLIT,
+    CocoSplit,
+    HoldOutValidation,
+    LoadCocoSplit,
+    ReadManifest,
+    WriteJsonAtomically,
+)
 from perception.evaluation.run import Evaluate
 from perception.maskrcnn.checkpoint import LoadCheckpoint, ReadCheckpoint, SaveCheckpoint
 from perception.maskrcnn.config import CONFIGS, MaskRcnnConfig
@@ -140,6 +148,18 @@ def _WriteCurve(rows: list[dict], out: pathlib.Path) -> None:
     _PlotCurve(rows, out / "curve.png")
 
 
+def _FitAndValidationSplits(dataset: pathlib.Path) -> tuple[CocoSplit, CocoSplit]:
+    """The images to fit on and those to choose the best epoch by, never the test split.
+
+    A dataset with a ``validation`` split (a labeling job's) validates on it; otherwise the
+    training split's last images are held out (``HoldOutValidation``).
+    """
+    train = LoadCocoSplit(dataset, "train")
+    if (dataset / f"{VALIDATION_SPLIT}.json").is_file():
+        return train, LoadCocoSplit(dataset, VALIDATION_SPLIT)
+    return HoldOutValidation(train)
+
+
 def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
                   epochs: int | None = None, seed: int = 0, threads: int | None = None,
                   augment: bool = True,
@@ -157,14 +177,15 @@ def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
     if not manifest.get("complete"):
         raise UserInputError(f"{dataset}: the dataset is not complete; finish generating it")
     out = pathlib.Path(out)
+    train_split, validation_split = _FitAndValidationSplits(dataset)
     arguments = {"dataset": str(dataset.resolve()), "dataset_fingerprint":
                  manifest.get("fingerprint"), "config": config_name, "epochs": epochs,
-                 "seed": seed, "augment": augment}
+                 "seed": seed, "augment": augment,
+                 "validation_image_ids": sorted(i.image_id for i in validation_split.images)}
     training_path = OpenRunFolder(out, arguments, TRAINING_FILE, "Mask R-CNN training run")
     torch.set_num_threads(threads or os.cpu_count() or 1)
     say = progress or (lambda message: print(message, file=sys.stderr, flush=True))
 
-    train_split, test_split = LoadCocoSplit(dataset, "train"), LoadCocoSplit(dataset, "test")
     classes = list(train_split.classes)
     torch.manual_seed(seed)
     model = BuildMaskRcnn(config, len(classes))
@@ -215,7 +236,8 @@ def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
                 sums[key] = sums.get(key, 0.0) + float(value.detach())
             sums["loss"] = sums.get("loss", 0.0) + float(loss.detach())
         model.eval()
-        metrics, mask_map, _ = Evaluate(MaskRcnnPredictor(model, config, classes), test_split)
+        metrics, mask_map, _ = Evaluate(MaskRcnnPredictor(model, config, classes),
+                                        validation_split)
         score = ValidationScore(metrics)
         row = {"epoch": epoch + 1, "iterations": iteration,
                "learning_rate": LearningRate(config, iteration - 1, total),

@@ -8,7 +8,9 @@ failed. ``labels/active_model.json`` names the model that auto-labeling uses.
 
 The job fits one of the colour models (perception/color), or trains Mask R-CNN (the
 ``default`` configuration, from scratch), on the verified images and scores the model on
-held-out verified images.
+held-out verified images. Mask R-CNN chooses its best epoch by those same held-out images (a
+job of a handful of images has no others to spare), so its job score leans optimistic; the
+evaluation harness's figures (`scrapsort evaluate`) come from a test split no choice saw.
 """
 
 import json
@@ -30,6 +32,7 @@ from perception.datasets.coco import (
     MANIFEST_FORMAT,
     MANIFEST_VERSION,
     LoadCocoFile,
+    ValidationCount,
     WriteJsonAtomically,
 )
 from perception.evaluation.run import Evaluate
@@ -47,8 +50,6 @@ MASK_RCNN_JOB_CONFIG = "default"
 MASK_RCNN_JOB_EPOCHS = 40
 MASK_RCNN_MAX_EPOCHS = 1000
 MINIMUM_VERIFIED_IMAGES = 2
-# Share of the verified images held out to score the trained model (at least one image).
-VALIDATION_FRACTION = 0.2
 QUEUED, RUNNING, DONE, FAILED = "queued", "running", "done", "failed"
 
 
@@ -203,7 +204,7 @@ def _UpdateJob(folder: pathlib.Path, **changes) -> dict:
 
 def _Split(names: list[str], seed: int) -> tuple[list[str], list[str]]:
     order = list(np.random.default_rng(seed).permutation(len(names)))
-    count = max(1, round(VALIDATION_FRACTION * len(names)))
+    count = ValidationCount(len(names))
     validation = sorted(names[i] for i in order[:count])
     return sorted(set(names) - set(validation)), validation
 
@@ -213,7 +214,6 @@ def _TrainMaskRcnn(folder: pathlib.Path, classes: tuple[str, ...], job: dict):
     from perception.maskrcnn.predictor import MaskRcnnPredictor
     from perception.maskrcnn.train import TrainMaskRcnn
 
-    (folder / "test.json").write_text((folder / "validation.json").read_text())
     WriteJsonAtomically(folder / MANIFEST_FILE_NAME, {
         "format": MANIFEST_FORMAT, "version": MANIFEST_VERSION, "complete": True,
         "classes": list(classes), "fingerprint": f"labels-{job['id']}", "seed": job["seed"],
