@@ -107,3 +107,18 @@ class ActionRecord:
     tracking_error: float = 0.0
     # Release retries (shakes) the grasp needed because a piece stayed on a pad.
     release_retries: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class GripperClear:
+    """A move between actions that takes pieces still on the gripper over a bin and shakes
+    them off there (motion.clear_attempts); not an action of the policy's, so it counts in
+    no action total. One entry of summary.json's ``gripper_clears``."""
+
+    after_action: int  # Index of the action that left the pieces on the gripper.
+    start_time: float
+    end_time: float
+    target_bin: str  # The last grasp's bin.
+    pieces: list[str]  # On the gripper when the clear began.
+    pieces_into_bins: dict[str, str]  # Piece name -> bin it ended in.
+    still_held: list[str]  # Still on the gripper when the arm was home again.

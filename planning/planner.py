@@ -2,8 +2,10 @@
 
 Modes: SETTLING (wait until every piece is still, then judge the last action from the plant
 state and ask the policy for the next one), EXECUTING (follow the primitive's motion plan while
-watching finger contacts and the pad opening), DONE. The state lives in the context's abstract
-state, updated by one periodic unrestricted update, so a context can be cloned and replayed.
+watching finger contacts and the pad opening), CLEARING (between actions, take a piece still on
+the gripper back over its bin and shake it off, motion.clear_attempts), DONE. The state lives
+in the context's abstract state, updated by one periodic unrestricted update, so a context can
+be cloned and replayed.
 """
 
 import dataclasses
@@ -16,8 +18,16 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from planning.actions import CLUTTER_RADIUS, Action, ActionRecord, GraspAction, Outcome
+from planning.actions import (
+    CLUTTER_RADIUS,
+    Action,
+    ActionRecord,
+    GraspAction,
+    GripperClear,
+    Outcome,
+)
 from planning.judge import (
+    HELD,
     TRAY,
     FingerContactForces,
     JudgeAction,
@@ -28,7 +38,13 @@ from planning.judge import (
 )
 from planning.motion import MotionPlan
 from planning.policy_system import PolicyRequest
-from planning.primitives import PlanGrasp, PlanPush, PlanReleaseRetry, PrimitiveGeometry
+from planning.primitives import (
+    PlanClearGripper,
+    PlanGrasp,
+    PlanPush,
+    PlanReleaseRetry,
+    PrimitiveGeometry,
+)
 from scrapsort.scenario import EpisodeConfig
 
 # A contact force above this between the fingers and a piece before the pads close means the
@@ -53,6 +69,7 @@ REACH_PHASE = {"grasp": "close", "push": "sweep"}
 class Mode(enum.Enum):
     SETTLING = "settling"
     EXECUTING = "executing"
+    CLEARING = "clearing"
     DONE = "done"
 
 
@@ -94,6 +111,11 @@ class PlannerState:
     # (x, y, theta) of the grasps that failed since an action last moved a piece.
     failed_grasps_on_scene: tuple[tuple[float, float, float], ...] = ()
     records: tuple[ActionRecord, ...] = ()
+    # The clear under way, (start time, pieces on the gripper, bin); the clears made since the
+    # last action started; every finished clear.
+    clearing: tuple[float, tuple[str, ...], str] | None = None
+    clear_attempts: int = 0
+    clears: tuple[GripperClear, ...] = ()
     done_reason: str | None = None
 
 
@@ -176,14 +198,14 @@ class Planner(LeafSystem):
     # Outputs.
     def _CalcPose(self, context, output) -> None:
         state = self.GetPlannerState(context)
-        if state.mode == Mode.EXECUTING:
+        if state.mode in (Mode.EXECUTING, Mode.CLEARING):
             output.set_value(state.plan.PoseAt(context.get_time()))
         else:
             output.set_value(state.X_WT_hold)
 
     def _CalcOpening(self, context, output: BasicVector) -> None:
         state = self.GetPlannerState(context)
-        if state.mode == Mode.EXECUTING:
+        if state.mode in (Mode.EXECUTING, Mode.CLEARING):
             output.SetAtIndex(0, state.plan.OpeningAt(context.get_time()))
         else:
             output.SetAtIndex(0, state.opening_hold)
@@ -199,6 +221,8 @@ class Planner(LeafSystem):
         state = self.GetPlannerState(context)
         if state.mode == Mode.EXECUTING:
             state = self._WatchExecution(context, state)
+        elif state.mode == Mode.CLEARING:
+            state = self._FollowClear(context, state)
         elif state.mode == Mode.SETTLING:
             state = self._SettleAndDecide(context, state)
         abstract_state.get_mutable_abstract_state(self._state_index).set_value(state)
@@ -295,6 +319,17 @@ class Planner(LeafSystem):
         locations = self._Locations(positions)
         if state.action is not None:
             state = self._RecordOutcome(state, time, positions, locations)
+        if state.clearing is not None:
+            state = self._RecordClear(state, time, locations)
+        held = tuple(piece.name for piece, location in zip(self._pieces, locations, strict=True)
+                     if location == HELD)
+        target_bin = _LastGraspBin(state.records)
+        if (held and arrived and target_bin is not None and time < self._episode.max_sim_time
+                and state.clear_attempts < self._geometry.motion.clear_attempts):
+            plan = PlanClearGripper(time, state.X_WT_hold, target_bin, self._geometry)
+            return dataclasses.replace(
+                state, mode=Mode.CLEARING, mode_start_time=time, plan=plan,
+                clearing=(time, held, target_bin), clear_attempts=state.clear_attempts + 1)
         if TRAY not in locations:
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="workspace_empty")
         if not arrived:
@@ -323,8 +358,35 @@ class Planner(LeafSystem):
             held_after_lift=(), held_after_release=None, held_at_release=None,
             release_retries=0, force_at_lift=None,
             X_FPieces_lift=(), slip=None,
-            forces_by_body=(), tracking_error=0.0,
+            forces_by_body=(), tracking_error=0.0, clear_attempts=0,
         )
+
+    def _FollowClear(self, context, state: PlannerState) -> PlannerState:
+        """Follows the clear's plan; then settles as after an action (nothing to judge)."""
+        time = context.get_time()
+        if time >= self._episode.max_sim_time:
+            positions = PiecePositions(self._body_poses.Eval(context), self._pieces)
+            state = self._RecordClear(state, time, self._Locations(positions))
+            return dataclasses.replace(state, mode=Mode.DONE, done_reason="time_budget")
+        if time < state.plan.end_time:
+            return state
+        end = state.plan.end_time
+        return dataclasses.replace(
+            state, mode=Mode.SETTLING, mode_start_time=time, minimum_wait=MINIMUM_SETTLE_WAIT,
+            X_WT_hold=state.plan.PoseAt(end), opening_hold=state.plan.OpeningAt(end), plan=None)
+
+    def _RecordClear(self, state: PlannerState, time: float,
+                     locations: tuple[str, ...]) -> PlannerState:
+        start_time, pieces, target_bin = state.clearing
+        where = {piece.name: location
+                 for piece, location in zip(self._pieces, locations, strict=True)}
+        clear = GripperClear(
+            after_action=state.action_index - 1, start_time=round(start_time, 4),
+            end_time=round(time, 4), target_bin=target_bin, pieces=list(pieces),
+            pieces_into_bins={name: where[name].removeprefix("bin:") for name in pieces
+                              if where[name].startswith("bin:")},
+            still_held=[name for name in pieces if where[name] == HELD])
+        return dataclasses.replace(state, clearing=None, clears=state.clears + (clear,))
 
     def _TcpPose(self, poses) -> RigidTransform:
         """X_WT: where the tcp is, from the plant's body poses."""
@@ -393,6 +455,14 @@ class Planner(LeafSystem):
             last_grasp_failed=last_grasp_failed, pushes_without_effect=pushes_without_effect,
             failed_grasps_on_scene=failed_grasps, records=state.records + (record,),
         )
+
+
+def _LastGraspBin(records: tuple[ActionRecord, ...]) -> str | None:
+    """The target bin of the latest grasp, where a piece still on the gripper is taken."""
+    for record in reversed(records):
+        if record.action_type == "grasp":
+            return record.parameters["target_bin"]
+    return None
 
 
 def _ActionType(action: Action) -> str:

@@ -67,13 +67,43 @@ def PlanReleaseRetry(start_time: float, X_WT_start: RigidTransform, reclose: boo
                      geometry: PrimitiveGeometry) -> MotionPlan:
     """Frees a piece that stayed on a pad after the release, then returns home.
 
-    From the release pose, with the pads open: optionally closes and reopens the pads (a piece
-    wedged on one pad is pushed off it by the other), then shakes the gripper along its closing
-    axis, the direction in which a bent piece clipped around a pad slides off it. The phase
+    From the release pose, with the pads open: the shake-off (``_ShakeOff``). The phase
     "release" ends when the shaking does.
     """
+    builder = MotionBuilder(start_time, X_WT_start, geometry.motion.pregrasp_opening)
+    _ShakeOff(builder, reclose, geometry)
+    builder.MoveTo(geometry.X_WT_home, geometry.motion.move_duration, "return")
+    return builder.Build()
+
+
+def PlanClearGripper(start_time: float, X_WT_start: RigidTransform, target_bin: str,
+                     geometry: PrimitiveGeometry) -> MotionPlan:
+    """Between actions: takes a piece still on a pad back over ``target_bin``, shakes it off
+    there (re-closing the pads first) and returns home.
+
+    Phases: "carry" (to above the bin), "lower", "release" (the shake-off), "return".
+    """
     motion = geometry.motion
+    theta = ClosingAxisAngle(X_WT_start)
+    bin_x, bin_y, bin_floor = geometry.bin_centers[target_bin]
     builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
+    builder.MoveTo(TopDownGripperPose(bin_x, bin_y, geometry.floor_height
+                                      + motion.travel_height, theta),
+                   motion.move_duration, "carry")
+    builder.MoveTo(TopDownGripperPose(bin_x, bin_y, bin_floor + motion.release_height, theta),
+                   motion.approach_duration / 2, "lower")
+    _ShakeOff(builder, True, geometry)
+    builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
+    return builder.Build()
+
+
+def _ShakeOff(builder: MotionBuilder, reclose: bool, geometry: PrimitiveGeometry) -> None:
+    """From where the builder is, pads open: optionally closes and reopens the pads (a piece
+    wedged on one pad is pushed off it by the other), then shakes the gripper along its closing
+    axis, the direction in which a bent piece clipped around a pad slides off it, and comes
+    back. Marks the shaking as the phase "release"."""
+    motion = geometry.motion
+    X_WT_start = builder.pose
     if reclose:
         builder.SetOpening(0.0)
         builder.Hold(geometry.CloseDuration(motion.pregrasp_opening))
@@ -89,8 +119,6 @@ def PlanReleaseRetry(start_time: float, X_WT_start: RigidTransform, reclose: boo
                                               theta), motion.shake_period / 2)
     builder.MoveTo(X_WT_start, motion.shake_period / 4)
     builder.MarkPhase("release", shake_start)
-    builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
-    return builder.Build()
 
 
 def PlanGraspLift(x: float, y: float, theta: float, start_time: float,

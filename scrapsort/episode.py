@@ -24,7 +24,7 @@ from diagrams.sorting import (
     WorkspaceRegionsFromScenario,
 )
 from diagrams.spin_limit import SpinLimiter
-from planning.actions import ActionRecord, Outcome
+from planning.actions import ActionRecord, GripperClear, Outcome
 from planning.judge import HELD, OUT, TRAY, PiecePositions
 from planning.planner import Mode
 from scrapsort.annotations import ActionAnnotator
@@ -69,6 +69,9 @@ class EpisodeSummary:
     # fastest spin seen at a check, rad/s.
     spin_limit_interventions: int = 0
     fastest_piece_spin: float = 0.0
+    # Pieces left on the gripper after an action and taken back over a bin between actions
+    # (planning.actions.GripperClear, as dicts); they count in no action total.
+    gripper_clears: list[dict] = dataclasses.field(default_factory=list)
 
 
 def _WriteAtomically(path: pathlib.Path, text: str) -> None:
@@ -128,7 +131,7 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
             setup.plant, setup.station.GetSubsystemByName("scene_graph"), piece_bodies,
             scenario.sleep)
     spin_limiter = SpinLimiter(setup.plant, piece_bodies, scenario.max_piece_angular_speed)
-    written = 0
+    written = clears_told = 0
     journal_path = out_dir / "episode.jsonl"
     with journal_path.open("w") as journal:
         while True:
@@ -149,6 +152,9 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
                 journal.flush()
                 _Progress(_DescribeRecord(record), show_progress)
             written = len(state.records)
+            for clear in state.clears[clears_told:]:
+                _Progress(_DescribeClear(clear), show_progress)
+            clears_told = len(state.clears)
             if state.mode == Mode.DONE:
                 end_reason = state.done_reason
                 break
@@ -169,7 +175,8 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
                          end_reason, sim_time, wall_time)
     summary = dataclasses.replace(
         summary, spin_limit_interventions=spin_limiter.interventions,
-        fastest_piece_spin=round(spin_limiter.fastest_spin, 1))
+        fastest_piece_spin=round(spin_limiter.fastest_spin, 1),
+        gripper_clears=[dataclasses.asdict(clear) for clear in state.clears])
     if sleeper is not None:
         summary = dataclasses.replace(
             summary, sleeping_fraction=round(sleeper.Statistics().sleeping_fraction, 3))
@@ -188,6 +195,13 @@ def _DescribeRecord(record: ActionRecord) -> str:
     cause = f" ({record.failure_cause})" if record.failure_cause else ""
     return (f"[t={record.end_time:7.2f} s] action {record.index + 1}: {record.action_type} "
             f"-> {record.outcome}{cause}")
+
+
+def _DescribeClear(clear: GripperClear) -> str:
+    into = ", ".join(f"{name} -> {bin_name}" for name, bin_name in clear.pieces_into_bins.items())
+    still = f"; still on the gripper: {', '.join(clear.still_held)}" if clear.still_held else ""
+    return (f"[t={clear.end_time:7.2f} s] after action {clear.after_action + 1}: gripper "
+            f"cleared over the {clear.target_bin} bin ({into or 'nothing into a bin'}{still})")
 
 
 def _Summarize(scenario: Scenario, records: tuple[ActionRecord, ...], tracked_pieces,

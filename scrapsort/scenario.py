@@ -153,6 +153,11 @@ class MotionConfig:
     # gripper along its closing axis (``shake_cycles`` strokes of +-``shake_amplitude`` m, each
     # ``shake_period`` s); from the second try on, it closes and reopens the pads first.
     release_retries: int = 2
+    # A piece still on the gripper when the arm is home after an action (the retries did not
+    # free it, or nothing tried) is taken back over the bin of the last grasp and shaken off
+    # there, re-closing first, up to ``clear_attempts`` times before the next action (or the
+    # episode's end); otherwise it would ride along with the next action.
+    clear_attempts: int = 1
     shake_amplitude: float = 0.02
     shake_cycles: int = 3
     shake_period: float = 0.2
@@ -440,9 +445,9 @@ def ValidateScenario(scenario: Scenario) -> None:
     if scenario.episode.max_actions < 1:
         raise UserInputError("episode.max_actions must be at least 1")
     motion = scenario.motion
-    if motion.release_retries < 0 or motion.shake_cycles < 1:
-        raise UserInputError("motion.release_retries must be 0 (none) or more, and "
-                             "motion.shake_cycles at least 1")
+    if motion.release_retries < 0 or motion.clear_attempts < 0 or motion.shake_cycles < 1:
+        raise UserInputError("motion.release_retries and motion.clear_attempts must be 0 "
+                             "(none) or more, and motion.shake_cycles at least 1")
     for name in ("shake_amplitude", "shake_period"):
         if not getattr(motion, name) > 0.0:
             raise UserInputError(f"motion.{name} must be positive, got {getattr(motion, name)}")

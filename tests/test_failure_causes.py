@@ -83,7 +83,8 @@ SCENES = {
     # A bent copper tube (scrap seed 23) grasped across its middle stays on a pad when the pads
     # open over the bin: the pad is wedged between the tube's two end segments. Found by trying
     # seeds 16-23 at three grasp points each; x = 0.452 and 0.456 both stick. Without release
-    # retries (motion.release_retries) it stays stuck.
+    # retries (motion.release_retries) it stays stuck through the grasp; the clear between
+    # actions (motion.clear_attempts) then takes it back over its bin.
     "stuck_to_gripper": STUCK_SCENE | {"motion": {"release_retries": 0}},
     # The episode's time budget ends in the middle of a grasp.
     "timeout": {"episode": {"max_sim_time": 3.0, "script": [_Grasp(0.45, 0.0, math.pi / 2)]}},
@@ -125,6 +126,16 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
     if cause == "lost_at_release":
         assert record["slip_during_transport"] < 0.01  # Held still to the release,
         assert record["pieces_out_of_workspace"] == ["scrap_000"]  # then not in the bin.
+    if cause == "stuck_to_gripper":
+        # The grasp failed at its release; before the episode goes on (here: ends), the
+        # gripper takes the piece back over the grasp's bin and shakes it off there.
+        summary = json.loads((tmp_path / cause / "summary.json").read_text())
+        (clear,) = summary["gripper_clears"]
+        assert clear["after_action"] == 0 and clear["target_bin"] == "Cu"
+        assert clear["pieces"] == ["scrap_000"] and clear["still_held"] == []
+        assert clear["pieces_into_bins"] == {"scrap_000": "Cu"}
+        assert summary["pieces_sorted_correctly"] == 1
+        assert summary["pieces_stuck_to_gripper"] == 0 and summary["actions"] == 1
     if cause in ("wrong_bin", "multi_pick"):
         assert record["finger_force_at_lift"] > 1.0
         assert record["slip_during_transport"] < 0.01
