@@ -1,5 +1,6 @@
 """The planner's state machine on its own, with its inputs fixed (planning/planner.py)."""
 
+import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
@@ -14,26 +15,33 @@ from planning.primitives import PrimitiveGeometry
 from scrapsort.scenario import EpisodeConfig, MotionConfig
 
 # Body indices of the fixed poses: the world, the tcp's body, one piece, the brush, the two
-# fingers.
-TCP_BODY, PIECE_BODY, BRUSH_BODY, FINGER_BODIES = 1, 2, 3, {4, 5}
+# fingers, and a second piece (with ``hanging``).
+TCP_BODY, PIECE_BODY, BRUSH_BODY, FINGER_BODIES, HANGING_BODY = 1, 2, 3, {4, 5}, 6
 X_WT_HOME = TopDownGripperPose(0.45, 0.0, 0.4, 0.0)
+BIN_CU = (0.1, 0.5, 0.0)
 
 
-def _PlannerAfter(seconds: float, X_WT: RigidTransform):
+def _PlannerAfter(seconds: float, X_WT: RigidTransform, hanging: bool = False):
     """The planner's state after ``seconds`` with the tcp held at X_WT, a piece resting in
-    the tray and a grasp of it always on offer."""
+    the tray and a grasp of it always on offer; with ``hanging``, a second piece hangs in the
+    air under the gripper all along (as one stuck on a pad that no shake frees)."""
+    pieces = [TrackedPiece("scrap_000", "Cu", PIECE_BODY)]
+    if hanging:
+        pieces.append(TrackedPiece("scrap_001", "Cu", HANGING_BODY))
     planner = Planner(
-        pieces=[TrackedPiece("scrap_000", "Cu", PIECE_BODY)], finger_bodies=FINGER_BODIES,
+        pieces=pieces, finger_bodies=FINGER_BODIES,
         finger_geometries=set(), piece_geometry_bodies={}, wall_geometry_bodies={},
         brush_body_index=BRUSH_BODY, tcp_body_index=TCP_BODY, X_BT=RigidTransform(),
         regions=WorkspaceRegions(tray=Region((0.45, 0.0), 0.225, 0.0, 0.2), bins={},
                                  held_height=0.09),
         geometry=PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
-                                   bin_centers={"Cu": (0.1, 0.5, 0.0)}, motion=MotionConfig(),
+                                   bin_centers={"Cu": BIN_CU}, motion=MotionConfig(),
                                    gripper_speed=0.1, X_WBrushHome=RigidTransform()),
         episode=EpisodeConfig(), initial_settle_time=0.1)
     context = planner.CreateDefaultContext()
     poses = [RigidTransform(), X_WT, RigidTransform([0.45, 0.0, 0.02])] + [X_WT] * 3
+    if hanging:
+        poses.append(RigidTransform(X_WT.translation() - [0.0, 0.0, 0.2]))
     planner.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
     planner.GetInputPort("body_spatial_velocities").FixValue(
         context, AbstractValue.Make([SpatialVelocity.Zero()] * len(poses)))
@@ -59,3 +67,28 @@ def test_an_arm_that_never_reaches_its_hold_pose_ends_the_episode():
     stuck = _PlannerAfter(0.1 + EpisodeConfig().settle_timeout + 0.1, behind)
     assert stuck.mode == Mode.DONE and stuck.done_reason == "arm_stuck"
     assert stuck.records == () and stuck.action is None
+
+
+def test_a_piece_left_on_the_gripper_is_taken_back_over_the_bin_once_before_the_next_action():
+    grasp_end = 0.1 + 0.5  # The first grasp starts after the initial settle; some margin.
+    state = _PlannerAfter(grasp_end, X_WT_HOME, hanging=True)
+    assert state.mode == Mode.EXECUTING and state.action_index == 0
+    # Run on until the first grasp is judged and the clear is under way.
+    for seconds in np.arange(grasp_end, 40.0, 0.5):
+        state = _PlannerAfter(seconds, X_WT_HOME, hanging=True)
+        if state.mode == Mode.CLEARING:
+            break
+    assert state.mode == Mode.CLEARING and len(state.records) == 1
+    assert state.clearing[1:] == (("scrap_001",), "Cu")
+    # Its plan goes over the grasp's bin, and ends home.
+    carry = state.plan.PoseAt(state.plan.phases["carry"][1]).translation()
+    np.testing.assert_allclose(carry[:2], BIN_CU[:2], atol=1e-9)
+    np.testing.assert_allclose(state.plan.PoseAt(state.plan.end_time).translation(),
+                               X_WT_HOME.translation(), atol=1e-9)
+    # The piece does not come off (its pose is fixed): one clear only, then the next action.
+    later = _PlannerAfter(seconds + state.plan.end_time - state.plan.start_time + 1.0,
+                          X_WT_HOME, hanging=True)
+    assert later.mode == Mode.EXECUTING and later.action_index == 1
+    (clear,) = later.clears
+    assert (clear.after_action, clear.target_bin, clear.pieces) == (0, "Cu", ["scrap_001"])
+    assert clear.still_held == ["scrap_001"] and clear.pieces_into_bins == {}
