@@ -149,3 +149,19 @@ def test_cli_refuses_foreign_folders_and_other_arguments(tiny_dataset, tmp_path,
     assert "no dataset manifest" in capsys.readouterr().err
     assert main(["evaluate", "--model", "deep-magic", "--dataset", str(tiny_dataset)]) == 2
     assert "unknown model 'deep-magic'" in capsys.readouterr().err
+
+
+def test_a_dataset_stays_valid_when_only_episode_settings_change(tiny_dataset, capsys):
+    """The arm and gripper are not in the images: a new grip force (as c86f3ea's default)
+    or motion setting resumes the finished dataset; a camera change is another dataset."""
+    common = ["dataset", "--scenario", "cu-cual", "--images", "3", "--seed", "5", "--out",
+              str(tiny_dataset)]
+    episode_only = ("{dataset: {pieces_per_image: [2, 3], test_fraction: 0.34, settle_time: "
+                    "0.6}, gripper: {grip_force: 40.0}, motion: {clear_attempts: 0}, "
+                    "max_piece_angular_speed: 0.0}")
+    assert main(common + ["--set", episode_only]) == 0
+    capsys.readouterr()
+    camera = ("{dataset: {pieces_per_image: [2, 3], test_fraction: 0.34, settle_time: 0.6}, "
+              "camera: {fov_y_degrees: 40.0}}")
+    assert main(common + ["--set", camera]) == 2
+    assert "made with other arguments" in capsys.readouterr().err

@@ -81,8 +81,12 @@ def DatasetClasses(scenario: Scenario) -> tuple[str, ...]:
     return tuple(name for name in PieceClasses.ALL if fractions.get(name, 0.0) > 0.0)
 
 
-# Scenario fields that only steer episodes (perception, policy, motions), not the images.
-_NOT_IMAGING_FIELDS = ("perception", "episode", "oracle", "motion", "sleep")
+# Scenario fields that only steer episodes (perception, policy, motions, the gripper's servo;
+# the arm and gripper are not in the images), not the images. Until 2026-12-17 the gripper's
+# fields counted, so the change of its default grip force (c86f3ea) refused every dataset
+# made before it.
+_NOT_IMAGING_FIELDS = ("perception", "episode", "oracle", "motion", "sleep", "gripper",
+                       "max_piece_angular_speed")
 
 
 def _Fingerprint(scenario: Scenario, images: int, seed: int) -> str:
