@@ -198,10 +198,11 @@ def _DescribeRecord(record: ActionRecord) -> str:
 
 
 def _DescribeClear(clear: GripperClear) -> str:
-    into = ", ".join(f"{name} -> {bin_name}" for name, bin_name in clear.pieces_into_bins.items())
-    still = f"; still on the gripper: {', '.join(clear.still_held)}" if clear.still_held else ""
-    return (f"[t={clear.end_time:7.2f} s] after action {clear.after_action + 1}: gripper "
-            f"cleared over the {clear.target_bin} bin ({into or 'nothing into a bin'}{still})")
+    parts = [f"{name} -> {bin_name}" for name, bin_name in clear.pieces_into_bins.items()]
+    if clear.still_held:
+        parts.append(f"still on the gripper: {', '.join(clear.still_held)}")
+    return (f"[t={clear.end_time:7.2f} s] after action {clear.after_action + 1}: gripper clear "
+            f"over the {clear.target_bin} bin ({'; '.join(parts) or 'nothing into a bin'})")
 
 
 def _Summarize(scenario: Scenario, records: tuple[ActionRecord, ...], tracked_pieces,
