@@ -82,6 +82,15 @@ def _GraspStats(grasps: list[dict]) -> dict:
             "success_rate": _Rate(successes, len(grasps))}
 
 
+def _ClearStats(finished) -> dict[str, int]:
+    """The gripper clears between actions (summary.json's ``gripper_clears``): how many, the
+    pieces they took over a bin, those that ended in one and those still on the gripper."""
+    clears = [c for e in finished for c in e.summary.get("gripper_clears", [])]
+    return {"clears": len(clears), "pieces": sum(len(c["pieces"]) for c in clears),
+            "pieces_into_bins": sum(len(c["pieces_into_bins"]) for c in clears),
+            "still_held": sum(len(c["still_held"]) for c in clears)}
+
+
 def Analyze(campaign_dir: pathlib.Path) -> dict:
     """The campaign's figures (all plain JSON values)."""
     description, episodes = LoadCampaign(campaign_dir)
@@ -148,6 +157,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         **{f"grasp_{key}": value for key, value in _GraspStats(grasps).items()},
         "failure_causes": causes,
         "failure_cause_rates_per_action": {c: _Rate(n, len(records)) for c, n in causes.items()},
+        "gripper_clears": _ClearStats(finished),
         "bin_contents": bins,
         "purity_per_bin": purity,
         "recovery_per_class": recovery,

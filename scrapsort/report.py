@@ -104,6 +104,10 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
     rows = "".join(
         f"<tr><th>{e(title)}</th>" + "".join(f"<td>{e(fmt(a[key]))}</td>" for a in analyses)
         + "</tr>" for key, title, fmt in HEADLINE)
+    rows += ("<tr><th>gripper clears between actions: pieces into a bin / still on the "
+             "gripper</th>" + "".join(
+                 f"<td>{c['clears']}: {c['pieces_into_bins']} / {c['still_held']}</td>"
+                 for c in (a["gripper_clears"] for a in analyses)) + "</tr>")
     purity_classes = sorted({c for a in analyses for c in a["purity_per_bin"]})
     rows += "".join(
         f"<tr><th>purity of bin {e(c)}</th>"

@@ -111,7 +111,13 @@ def fixed_campaign(tmp_path):
     _WriteEpisode(out / "episodes" / "seed_000001", {
         **base, "pieces_total": 2, "pieces_sorted_correctly": 1, "pieces_in_wrong_bin": 1,
         "actions": 3, "grasps": 3, "bin_contents": {"Cu": {"Cu": 1, "CuAl": 1}},
-        "pieces_per_class": {"Cu": 1, "CuAl": 1}}, [
+        "pieces_per_class": {"Cu": 1, "CuAl": 1},
+        "gripper_clears": [
+            {"after_action": 0, "start_time": 1.0, "end_time": 1.5, "target_bin": "Cu",
+             "pieces": ["scrap_001"], "pieces_into_bins": {}, "still_held": ["scrap_001"]},
+            {"after_action": 1, "start_time": 2.0, "end_time": 2.5, "target_bin": "Cu",
+             "pieces": ["scrap_001"], "pieces_into_bins": {"scrap_001": "Cu"},
+             "still_held": []}]}, [
         {**_Record(0, "grasp", "missed", "missed", confidence=0.3, force=0.0, near=3),
          "snapshot": "snapshots/action_000.png"},
         _Record(1, "grasp", "wrong_bin", "wrong_bin", confidence=0.9, near=0),
@@ -144,6 +150,9 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     high = a["confidence_calibration"][-1]
     assert (high["grasps"], high["successes"]) == (3, 2)  # Confidences 0.9, 0.9, 0.9.
     assert a["actions_per_episode"] == {"0": 3, "1": 3}
+    # Two clears of one piece (seed 0's summary has none): the second put it in its bin.
+    assert a["gripper_clears"] == {"clears": 2, "pieces": 2, "pieces_into_bins": 1,
+                                   "still_held": 1}
     assert a["grasp_failure_causes_by_target_class"]["Cu"]["missed"] == 1
     assert a["grasp_failure_causes_by_target_class"]["Cu"]["wrong_bin"] == 1
     assert a["grasp_failure_causes_by_target_class"]["CuAl"]["missed"] == 0
