@@ -294,11 +294,7 @@ class Planner(LeafSystem):
                                         timed_out=True)
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="time_budget")
         if time >= plan.end_time:
-            updates.update(
-                mode=Mode.SETTLING, mode_start_time=time, minimum_wait=MINIMUM_SETTLE_WAIT,
-                X_WT_hold=plan.PoseAt(plan.end_time),
-                opening_hold=plan.OpeningAt(plan.end_time),
-            )
+            updates.update(_SettleAfter(plan, time))
         return dataclasses.replace(state, **updates)
 
     def _SettleAndDecide(self, context, state: PlannerState) -> PlannerState:
@@ -323,8 +319,8 @@ class Planner(LeafSystem):
             state = self._RecordClear(state, time, locations)
         held = tuple(piece.name for piece, location in zip(self._pieces, locations, strict=True)
                      if location == HELD)
-        target_bin = _LastGraspBin(state.records)
-        if (held and arrived and target_bin is not None and time < self._episode.max_sim_time
+        target_bin = _LastGraspBin(state.records) if held else None
+        if (target_bin is not None and arrived and time < self._episode.max_sim_time
                 and state.clear_attempts < self._geometry.motion.clear_attempts):
             plan = PlanClearGripper(time, state.X_WT_hold, target_bin, self._geometry)
             return dataclasses.replace(
@@ -370,10 +366,7 @@ class Planner(LeafSystem):
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="time_budget")
         if time < state.plan.end_time:
             return state
-        end = state.plan.end_time
-        return dataclasses.replace(
-            state, mode=Mode.SETTLING, mode_start_time=time, minimum_wait=MINIMUM_SETTLE_WAIT,
-            X_WT_hold=state.plan.PoseAt(end), opening_hold=state.plan.OpeningAt(end), plan=None)
+        return dataclasses.replace(state, plan=None, **_SettleAfter(state.plan, time))
 
     def _RecordClear(self, state: PlannerState, time: float,
                      locations: tuple[str, ...]) -> PlannerState:
@@ -455,6 +448,13 @@ class Planner(LeafSystem):
             last_grasp_failed=last_grasp_failed, pushes_without_effect=pushes_without_effect,
             failed_grasps_on_scene=failed_grasps, records=state.records + (record,),
         )
+
+
+def _SettleAfter(plan: MotionPlan, time: float) -> dict:
+    """The state's changes when a plan has run out: settle, holding where it ended."""
+    return {"mode": Mode.SETTLING, "mode_start_time": time, "minimum_wait": MINIMUM_SETTLE_WAIT,
+            "X_WT_hold": plan.PoseAt(plan.end_time),
+            "opening_hold": plan.OpeningAt(plan.end_time)}
 
 
 def _LastGraspBin(records: tuple[ActionRecord, ...]) -> str | None:

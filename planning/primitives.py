@@ -52,11 +52,7 @@ def PlanGrasp(action: GraspAction, start_time: float, X_WT_start: RigidTransform
     builder.MoveTo(TopDownGripperPose(action.x, action.y, z_travel, theta),
                    motion.move_duration, "move_to_grasp")
     _ApproachCloseLift(builder, action.x, action.y, theta, geometry)
-    bin_x, bin_y, bin_floor = geometry.bin_centers[action.target_bin]
-    builder.MoveTo(TopDownGripperPose(bin_x, bin_y, z_travel, theta),
-                   motion.move_duration, "carry")
-    builder.MoveTo(TopDownGripperPose(bin_x, bin_y, bin_floor + motion.release_height, theta),
-                   motion.approach_duration / 2, "lower")
+    _CarryAndLower(builder, action.target_bin, theta, geometry)
     builder.SetOpening(motion.pregrasp_opening)
     builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release")
     builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
@@ -84,17 +80,24 @@ def PlanClearGripper(start_time: float, X_WT_start: RigidTransform, target_bin: 
     Phases: "carry" (to above the bin), "lower", "release" (the shake-off), "return".
     """
     motion = geometry.motion
-    theta = ClosingAxisAngle(X_WT_start)
-    bin_x, bin_y, bin_floor = geometry.bin_centers[target_bin]
     builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
+    _CarryAndLower(builder, target_bin, ClosingAxisAngle(X_WT_start), geometry)
+    _ShakeOff(builder, True, geometry)
+    builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
+    return builder.Build()
+
+
+def _CarryAndLower(builder: MotionBuilder, target_bin: str, theta: float,
+                   geometry: PrimitiveGeometry) -> None:
+    """At travel height to above the bin ("carry"), then down to the release height
+    ("lower"), the pads' closing axis along theta."""
+    motion = geometry.motion
+    bin_x, bin_y, bin_floor = geometry.bin_centers[target_bin]
     builder.MoveTo(TopDownGripperPose(bin_x, bin_y, geometry.floor_height
                                       + motion.travel_height, theta),
                    motion.move_duration, "carry")
     builder.MoveTo(TopDownGripperPose(bin_x, bin_y, bin_floor + motion.release_height, theta),
                    motion.approach_duration / 2, "lower")
-    _ShakeOff(builder, True, geometry)
-    builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
-    return builder.Build()
 
 
 def _ShakeOff(builder: MotionBuilder, reclose: bool, geometry: PrimitiveGeometry) -> None:
