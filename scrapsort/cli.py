@@ -6,6 +6,7 @@
   scrapsort evaluate --model {color,svm-hsv,svm-rgb,maskrcnn} --dataset DIR [--train DIR]
                      [--load-model FILE] [--out DIR]
   scrapsort train-maskrcnn --dataset DIR --config {default,paper,tiny} --out DIR [--epochs N]
+                           [--seed S] [--threads T] [--init CKPT]
   scrapsort train-gn --scenario NAME --config {default,tiny,paper} --out DIR --grasps N
                      [--seed S] [--threads T] [--set YAML] [--training YAML] [--init CKPT]
   scrapsort campaign --scenario NAME --episodes N --seeds A:B --policy P --workers K --out DIR
@@ -96,7 +97,8 @@ def _TrainMaskRcnnCommand(arguments: argparse.Namespace) -> int:
 
     status = TrainMaskRcnn(dataset=pathlib.Path(arguments.dataset), config_name=arguments.config,
                            out=pathlib.Path(arguments.out), epochs=arguments.epochs,
-                           seed=arguments.seed, threads=arguments.threads)
+                           seed=arguments.seed, threads=arguments.threads,
+                           init=arguments.init and pathlib.Path(arguments.init))
     print(json.dumps(status, indent=2))
     return 0
 
@@ -238,13 +240,16 @@ def MakeParser() -> argparse.ArgumentParser:
     evaluate.set_defaults(handler=_EvaluateCommand)
 
     train = commands.add_parser(
-        "train-maskrcnn", help="train Mask R-CNN from scratch on a dataset (resumes a run)")
+        "train-maskrcnn", help="train Mask R-CNN on a dataset, from scratch or from --init "
+                               "(resumes a run)")
     train.add_argument("--dataset", required=True, help="a scrapsort dataset folder")
     train.add_argument("--config", default="default", help="default, paper or tiny")
     train.add_argument("--out", required=True, help="run folder (checkpoints, curve)")
     train.add_argument("--epochs", type=int, help="epochs (default: the config's)")
     train.add_argument("--seed", type=int, default=0, help="seed of weights and batches")
     train.add_argument("--threads", type=int, help="CPU threads (default: all)")
+    train.add_argument("--init", help="Mask R-CNN checkpoint (same config and classes) to "
+                                      "start from instead of untrained weights (a fine-tune)")
     train.set_defaults(handler=_TrainMaskRcnnCommand)
 
     train_gn = commands.add_parser(

@@ -1,5 +1,6 @@
 """Run folders of the trainers: a folder resumes only the run it was made for."""
 
+import hashlib
 import json
 import pathlib
 
@@ -24,3 +25,12 @@ def OpenRunFolder(out: pathlib.Path, arguments: dict, status_file: str, what: st
     elif any(out.iterdir()):
         raise UserInputError(f"{out} is not empty and holds no {what}")
     return status_path
+
+
+def InitCheckpointDigest(path: pathlib.Path) -> str:
+    """A short SHA-256 of the ``--init`` checkpoint a run starts from, recorded in the run's
+    arguments so that a resume from another starting point is refused."""
+    try:
+        return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()[:20]
+    except OSError as error:
+        raise UserInputError(f"cannot read --init checkpoint {path}: {error.strerror}") from None

@@ -118,6 +118,30 @@ def test_a_resumed_run_equals_an_uninterrupted_one(dataset, tmp_path):
                  "--out", str(tmp_path / "a"), "--epochs", "3"]) == 2
 
 
+def _FirstEpochLoss(run) -> float:
+    rows = [line.split(",") for line in (run / "curve.csv").read_text().splitlines()]
+    return float(rows[1][rows[0].index("loss")])
+
+
+def test_a_fine_tune_starts_from_the_given_checkpoint(dataset, trained, tmp_path):
+    out, _ = trained
+    tuned = TrainMaskRcnn(dataset=dataset, config_name="tiny", out=tmp_path / "tuned",
+                          epochs=1, threads=2, augment=False, init=out / "last.pt",
+                          progress=lambda _: None)
+    assert tuned["epochs_done"] == 1 and tuned["arguments"]["init"]["sha256"]
+    # The same seed and batches from untrained weights: the trained run's own first epoch.
+    assert _FirstEpochLoss(tmp_path / "tuned") < 0.5 * _FirstEpochLoss(out)
+    # A checkpoint of another config, or another starting point for the same run folder,
+    # is refused with one line and nothing written.
+    assert main(["train-maskrcnn", "--dataset", str(dataset), "--config", "default",
+                 "--out", str(tmp_path / "other"), "--epochs", "1",
+                 "--init", str(out / "last.pt")]) == 2
+    assert not (tmp_path / "other").exists()
+    assert main(["train-maskrcnn", "--dataset", str(dataset), "--config", "tiny",
+                 "--out", str(tmp_path / "tuned"), "--epochs", "1",
+                 "--init", str(tmp_path / "tuned" / "last.pt")]) == 2
+
+
 def test_detector_leaf_system_outputs_detections_in_the_diagram(trained):
     from pydrake.systems.analysis import Simulator
 

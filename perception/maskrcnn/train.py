@@ -38,7 +38,7 @@ from perception.maskrcnn.model import BuildMaskRcnn, Mapping, MasksToInput, ToIn
 from perception.maskrcnn.predictor import MaskRcnnPredictor
 from scrapsort.atomic_files import SaveFigureAtomically, WriteCsvAtomically
 from scrapsort.errors import UserInputError
-from scrapsort.run_folders import OpenRunFolder
+from scrapsort.run_folders import InitCheckpointDigest, OpenRunFolder
 
 TRAINING_FILE = "training.json"
 CURVE_FIELDS = ("epoch", "iterations", "learning_rate", "loss", "loss_classifier",
@@ -162,9 +162,15 @@ def _FitAndValidationSplits(dataset: pathlib.Path) -> tuple[CocoSplit, CocoSplit
 
 def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
                   epochs: int | None = None, seed: int = 0, threads: int | None = None,
-                  augment: bool = True,
+                  augment: bool = True, init: pathlib.Path | None = None,
                   progress: Callable[[str], None] | None = None) -> dict:
-    """Trains (or resumes) a run; returns the final training.json contents."""
+    """Trains (or resumes) a run; returns the final training.json contents.
+
+    ``init`` is one of the project's own checkpoints (same config and classes) to start from
+    instead of untrained weights: a fine-tune. Its learning-rate schedule, warm-up included,
+    is the config's, as from scratch; only the weights differ. The run records the file's
+    SHA-256, so a resume from another starting point is refused.
+    """
     if config_name not in CONFIGS:
         raise UserInputError(f"unknown Mask R-CNN config '{config_name}' (available: "
                              f"{', '.join(CONFIGS)})")
@@ -182,16 +188,24 @@ def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
                  manifest.get("fingerprint"), "config": config_name, "epochs": epochs,
                  "seed": seed, "augment": augment,
                  "validation_image_ids": sorted(i.image_id for i in validation_split.images)}
+    classes = list(train_split.classes)
+    init_model = None
+    if init is not None:  # Checked before the run folder is made.
+        init = pathlib.Path(init)
+        arguments["init"] = {"path": str(init.resolve()), "sha256": InitCheckpointDigest(init)}
+        init_model, _, _, _ = LoadCheckpoint(init, tuple(classes), config_name)
     training_path = OpenRunFolder(out, arguments, TRAINING_FILE, "Mask R-CNN training run")
     torch.set_num_threads(threads or os.cpu_count() or 1)
     say = progress or (lambda message: print(message, file=sys.stderr, flush=True))
 
-    classes = list(train_split.classes)
     torch.manual_seed(seed)
     model = BuildMaskRcnn(config, len(classes))
     rows, start_epoch, iteration, best, payload = [], 0, 0, -1.0, None
     if (out / "last.pt").is_file():
         model, _, _, payload = LoadCheckpoint(out / "last.pt", tuple(classes), config_name)
+    elif init_model is not None:  # A new fine-tune; a resumed one has its own weights.
+        model = init_model
+        say(f"starting from the weights of {init}")
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.learning_rate,
                                   weight_decay=config.weight_decay)
     if payload is not None:

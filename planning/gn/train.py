@@ -63,7 +63,7 @@ from planning.gn.network import GraspNetwork, HeightmapToInput, RotationAngles
 from planning.gn.replay import ReplayBuffer
 from scrapsort.atomic_files import SaveFigureAtomically, WriteCsvAtomically
 from scrapsort.errors import UserInputError
-from scrapsort.run_folders import OpenRunFolder
+from scrapsort.run_folders import InitCheckpointDigest, OpenRunFolder
 from scrapsort.scenario import LoadScenario, Scenario
 
 TRAINING_FILE = "training.json"
@@ -169,13 +169,6 @@ def Epsilon(config: GraspTrainingConfig, grasp: int) -> float:
 
 def _ConfigToJson(config) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(config)))
-
-
-def _FileDigest(path: pathlib.Path) -> str:
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()[:20]
-    except OSError as error:
-        raise UserInputError(f"cannot read --init checkpoint {path}: {error.strerror}") from None
 
 
 def _ScenarioFingerprint(scenario: Scenario) -> str:
@@ -356,7 +349,7 @@ def TrainGraspNetwork(*, scenario_name: str, config_name: str, out: pathlib.Path
                  "seed": seed, "training": _ConfigToJson(training)}
     if init is not None:
         init = pathlib.Path(init)
-        arguments["init"] = {"path": str(init), "sha256": _FileDigest(init)}
+        arguments["init"] = {"path": str(init), "sha256": InitCheckpointDigest(init)}
     training_path = OpenRunFolder(out, arguments, TRAINING_FILE, "Grasp Network training run")
     torch.set_num_threads(threads or os.cpu_count() or 1)
     say = progress or (lambda message: print(message, file=sys.stderr, flush=True))
