@@ -80,11 +80,17 @@ def LoadCheckpoint(path: pathlib.Path, expected_classes: tuple[str, ...] | None 
     model = BuildMaskRcnn(config, len(classes))
     state = {key: value.float() if value.is_floating_point() else value
              for key, value in payload["state_dict"].items()}
+    PutWeights(model, state, path, config.name)
+    model.eval()
+    return model, config, classes, payload
+
+
+def PutWeights(model: torch.nn.Module, state: dict, path: pathlib.Path, config_name: str) -> None:
+    """Loads ``state`` (from checkpoint ``path``) into ``model``; CheckpointError if the
+    weights do not fit the network."""
     try:
         model.load_state_dict(state, strict=True)
     except RuntimeError as error:
         first = str(error).strip().splitlines()[0] if str(error).strip() else "mismatch"
-        raise CheckpointError(f"{path}: weights do not fit the '{config.name}' network "
+        raise CheckpointError(f"{path}: weights do not fit the '{config_name}' network "
                               f"({first})") from None
-    model.eval()
-    return model, config, classes, payload

@@ -32,7 +32,12 @@ from perception.datasets.coco import (
     WriteJsonAtomically,
 )
 from perception.evaluation.run import Evaluate
-from perception.maskrcnn.checkpoint import LoadCheckpoint, ReadCheckpoint, SaveCheckpoint
+from perception.maskrcnn.checkpoint import (
+    LoadCheckpoint,
+    PutWeights,
+    ReadCheckpoint,
+    SaveCheckpoint,
+)
 from perception.maskrcnn.config import CONFIGS, MaskRcnnConfig
 from perception.maskrcnn.model import BuildMaskRcnn, Mapping, MasksToInput, ToInput
 from perception.maskrcnn.predictor import MaskRcnnPredictor
@@ -160,6 +165,15 @@ def _FitAndValidationSplits(dataset: pathlib.Path) -> tuple[CocoSplit, CocoSplit
     return HoldOutValidation(train)
 
 
+def _LoadInitWeights(model: torch.nn.Module, init: pathlib.Path, classes: list[str],
+                     config_name: str) -> None:
+    """Puts the weights of checkpoint ``init`` into ``model``, the network of this run's
+    config: the config's input size and thresholds apply, not the checkpoint's (they hold no
+    weights), so a network can be fine-tuned at another resolution."""
+    source, _, _, _ = LoadCheckpoint(init, tuple(classes), config_name)
+    PutWeights(model, source.state_dict(), init, config_name)
+
+
 def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
                   epochs: int | None = None, seed: int = 0, threads: int | None = None,
                   augment: bool = True, init: pathlib.Path | None = None,
@@ -189,22 +203,20 @@ def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
                  "seed": seed, "augment": augment,
                  "validation_image_ids": sorted(i.image_id for i in validation_split.images)}
     classes = list(train_split.classes)
-    init_model = None
+    torch.manual_seed(seed)
+    model = BuildMaskRcnn(config, len(classes))
     if init is not None:  # Checked before the run folder is made.
         init = pathlib.Path(init)
         arguments["init"] = {"path": str(init.resolve()), "sha256": InitCheckpointDigest(init)}
-        init_model, _, _, _ = LoadCheckpoint(init, tuple(classes), config_name)
+        _LoadInitWeights(model, init, classes, config_name)
     training_path = OpenRunFolder(out, arguments, TRAINING_FILE, "Mask R-CNN training run")
     torch.set_num_threads(threads or os.cpu_count() or 1)
     say = progress or (lambda message: print(message, file=sys.stderr, flush=True))
 
-    torch.manual_seed(seed)
-    model = BuildMaskRcnn(config, len(classes))
     rows, start_epoch, iteration, best, payload = [], 0, 0, -1.0, None
     if (out / "last.pt").is_file():
         model, _, _, payload = LoadCheckpoint(out / "last.pt", tuple(classes), config_name)
-    elif init_model is not None:  # A new fine-tune; a resumed one has its own weights.
-        model = init_model
+    elif init is not None:
         say(f"starting from the weights of {init}")
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.learning_rate,
                                   weight_decay=config.weight_decay)
