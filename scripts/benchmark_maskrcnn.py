@@ -9,7 +9,7 @@ preset datasets under --root, trains the `default` config on the train split wit
 `scrapsort train-maskrcnn` (resuming a run folder `RUNS/maskrcnn-<dataset>`), and scores its
 best checkpoint and the three colour methods on the test split. `--speed` measures frames
 per second on 640 x 480 camera frames with 2 CPU threads, pre- and post-processing
-included, for the default config (the trained cu-cual checkpoint) and the `paper` config
+included, for the default config (the shipped checkpoint, which episodes use) and the `paper` config
 (ResNet-50-FPN; untrained weights, so it keeps few detections and its post-processing is
 cheaper than a trained one's).
 """
@@ -29,7 +29,7 @@ from perception.datasets.generate import GenerateDataset
 from perception.evaluation.run import PRECISION_RECALL_NOTE, MarkdownTable, RunEvaluation
 from perception.maskrcnn.config import CONFIGS
 from perception.maskrcnn.model import BuildMaskRcnn
-from perception.maskrcnn.predictor import ForInference, MaskRcnnPredictor
+from perception.maskrcnn.predictor import ForInference, MaskRcnnPredictor, ShippedCheckpoint
 from perception.maskrcnn.train import TrainMaskRcnn
 from scrapsort.scenario import LoadScenario
 
@@ -100,11 +100,11 @@ def main() -> int:
         torch.set_num_threads(2)
         frames = [labeled.LoadRgb() for labeled in
                   LoadCocoSplit(_Dataset(root, "cu-cual"), "test").images[:10]]
-        default = MaskRcnnPredictor.Load(runs / "maskrcnn-cu-cual" / "best.pt")
+        default = MaskRcnnPredictor.Load(ShippedCheckpoint())
         torch.manual_seed(0)
         paper = MaskRcnnPredictor(ForInference(BuildMaskRcnn(CONFIGS["paper"], 2)),
                                   CONFIGS["paper"], ["Cu", "CuAl"])
-        speed = {"default (trained)": _Speed(default, frames),
+        speed = {"default (shipped)": _Speed(default, frames),
                  "paper (untrained weights)": _Speed(paper, frames)}
         results["fps_2_threads"] = speed
         table = ("| config | frames per second, 640 x 480, 2 CPU threads |\n|---|---|\n"

@@ -34,6 +34,8 @@ def test_metrics_equal_hand_computed_values():
     matches = [MatchImage(truth_1, predictions_1), MatchImage(truth_2, predictions_2),
                MatchImage(truth_3, predictions_3)]
     assert matches[2].pairs[0][2] == pytest.approx(1.0)
+    # What each true piece was called, in the truth's order (None: missed).
+    assert [m.predicted for m in matches] == [("Cu", "Cu", None), (None,), ("Cu",)]
     metrics = ComputeMetrics(matches, ["Cu", "CuAl"])
     cu, cual = metrics.per_class["Cu"], metrics.per_class["CuAl"]
     # Cu: true A, D, E; predicted as Cu: on A, on B, two on E; right: A and E.

@@ -29,6 +29,8 @@ class ImageMatches:
     missed: tuple[str, ...]
     # (predicted class, score) of the spurious predictions.
     spurious: tuple[tuple[str, float], ...]
+    # The predicted class of each ground-truth instance, in the truth's order: None if missed.
+    predicted: tuple[str | None, ...] = ()
 
 
 def MatchImage(truth: list[tuple[np.ndarray, str]], predictions: list[tuple[np.ndarray, str,
@@ -42,15 +44,18 @@ def MatchImage(truth: list[tuple[np.ndarray, str]], predictions: list[tuple[np.n
                 candidates.append((-iou, -score, pi, ti, iou))
     candidates.sort()
     used_p, used_t, pairs = set(), set(), []
+    predicted: list[str | None] = [None] * len(truth)
     for _, _, pi, ti, iou in candidates:
         if pi in used_p or ti in used_t:
             continue
         used_p.add(pi)
         used_t.add(ti)
         pairs.append((truth[ti][1], predictions[pi][1], iou, predictions[pi][2]))
+        predicted[ti] = predictions[pi][1]
     return ImageMatches(
         pairs=tuple(pairs),
         missed=tuple(cls for ti, (_, cls) in enumerate(truth) if ti not in used_t),
         spurious=tuple((predictions[pi][1], predictions[pi][2])
                        for pi in range(len(predictions)) if pi not in used_p),
+        predicted=tuple(predicted),
     )
