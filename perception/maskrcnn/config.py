@@ -1,8 +1,9 @@
 """Mask R-CNN configurations: the paper's ResNet-50-FPN, a CPU-first default, a tiny one for tests.
 
 Every size lives here. The default crops the workspace out of the 640 x 480 camera frame and
-scales it to ``input_size`` pixels a side, about 1.7 mm per pixel over the tray, so that a
-3-6 cm piece spans 17-35 pixels.
+scales it to ``input_size`` pixels a side, about 1.9 mm per pixel over the tray, so that a
+3-6 cm piece spans 15-31 pixels. (Until 2026-12-17 it was 288 pixels, 1.7 mm; the shipped
+network was fine-tuned from that one at 256, which is a fifth less arithmetic a frame.)
 """
 
 import dataclasses
@@ -61,7 +62,7 @@ CONFIGS = {
         name="default", backbone="resnet10", fpn_channels=128, norm_groups=16,
         box_representation=256, mask_layers=(128, 128),
         anchor_sizes=(12, 24, 48, 96, 192), anchor_ratios=(0.5, 1.0, 2.0),
-        crop_box=WORKSPACE_CROP, input_size=288, rpn_pre_nms_train=600,
+        crop_box=WORKSPACE_CROP, input_size=256, rpn_pre_nms_train=600,
         rpn_post_nms_train=300, rpn_pre_nms_test=300, rpn_post_nms_test=60,
         box_batch_size_per_image=128, detections_per_image=40),
     # For tests only: trains in seconds, learns little.
