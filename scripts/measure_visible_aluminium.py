@@ -19,12 +19,14 @@ missed: whether the network's CuAl errors are pieces that show little aluminium.
 import argparse
 import pathlib
 import sys
+from collections import Counter, defaultdict
 
 import cv2
 import numpy as np
 
 from perception.datasets.coco import LoadCocoSplit
 from perception.evaluation.matching import MatchImage
+from scrapsort.errors import UserInputError
 
 # OpenCV HSV (hue 0-180, saturation and value 0-255): grey-white aluminium.
 MAX_SATURATION = 70
@@ -52,7 +54,7 @@ def _Outcomes(dataset: pathlib.Path, checkpoint: str, split: str) -> None:
 
     path = ShippedCheckpoint() if checkpoint == "shipped" else pathlib.Path(checkpoint)
     predictor = MaskRcnnPredictor.Load(path)
-    counts: dict[tuple[str, tuple[int, str]], dict[str, int]] = {}
+    counts: dict[tuple[str, tuple[int, str]], Counter] = defaultdict(Counter)
     for labeled in LoadCocoSplit(dataset, split).images:
         rgb = labeled.LoadRgb()
         grey = GreyPixels(rgb)
@@ -61,8 +63,7 @@ def _Outcomes(dataset: pathlib.Path, checkpoint: str, split: str) -> None:
                              [(d.mask, d.piece_class, d.score) for d in detections])
         for instance, called in zip(labeled.instances, matches.predicted, strict=True):
             key = (instance.piece_class, _Band(float(grey[instance.mask].mean())))
-            outcome = called or "missed"
-            counts.setdefault(key, {})[outcome] = counts.setdefault(key, {}).get(outcome, 0) + 1
+            counts[key][called or "missed"] += 1
     print(f"\n{path} on the {split} split of {dataset}: what each piece was called")
     for (piece_class, (_, band)), outcomes in sorted(counts.items()):
         total = sum(outcomes.values())
@@ -70,15 +71,10 @@ def _Outcomes(dataset: pathlib.Path, checkpoint: str, split: str) -> None:
         print(f"{piece_class}, grey share {band}: {total} pieces: {said}")
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("dataset", type=pathlib.Path)
-    parser.add_argument("--checkpoint", help="a Mask R-CNN checkpoint, or 'shipped'")
-    parser.add_argument("--split", default="test", help="the split --checkpoint runs on")
-    arguments = parser.parse_args()
+def _Shares(dataset: pathlib.Path) -> None:
     shares: dict[str, list[float]] = {}
     for split in ("train", "test"):
-        for labeled in LoadCocoSplit(arguments.dataset, split).images:
+        for labeled in LoadCocoSplit(dataset, split).images:
             grey = GreyPixels(labeled.LoadRgb())
             for instance in labeled.instances:
                 shares.setdefault(instance.piece_class, []).append(
@@ -89,10 +85,22 @@ def main() -> int:
                           for t in THRESHOLDS)
         print(f"{piece_class}: {values.size} pieces, median grey share "
               f"{100 * np.median(values):.1f}%; pieces {below}")
-    if arguments.checkpoint:
-        _Outcomes(arguments.dataset, arguments.checkpoint, arguments.split)
-    return 0
 
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dataset", type=pathlib.Path)
+    parser.add_argument("--checkpoint", help="a Mask R-CNN checkpoint, or 'shipped'")
+    parser.add_argument("--split", default="test", help="the split --checkpoint runs on")
+    arguments = parser.parse_args()
+    try:
+        _Shares(arguments.dataset)
+        if arguments.checkpoint:
+            _Outcomes(arguments.dataset, arguments.checkpoint, arguments.split)
+    except UserInputError as error:  # A bad dataset, split or checkpoint: one line, exit 2.
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    return 0
 
 if __name__ == "__main__":
     sys.exit(main())
