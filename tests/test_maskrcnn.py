@@ -16,10 +16,11 @@ from perception.datasets.coco import (
     ValidationCount,
 )
 from perception.datasets.generate import GenerateDataset
+from perception.evaluation.matching import MatchImage
 from perception.maskrcnn.checkpoint import CheckpointError, LoadCheckpoint, SaveCheckpoint
 from perception.maskrcnn.config import CONFIGS
 from perception.maskrcnn.model import BuildMaskRcnn
-from perception.maskrcnn.predictor import MaskRcnnPredictor
+from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
 from perception.maskrcnn.train import TrainMaskRcnn
 from scrapsort.cli import main
 from scrapsort.scenario import LoadScenario
@@ -140,6 +141,23 @@ def test_a_fine_tune_starts_from_the_given_checkpoint(dataset, trained, tmp_path
     assert main(["train-maskrcnn", "--dataset", str(dataset), "--config", "tiny",
                  "--out", str(tmp_path / "tuned"), "--epochs", "1",
                  "--init", str(tmp_path / "tuned" / "last.pt")]) == 2
+
+
+def test_the_shipped_checkpoint_is_the_default_config_and_finds_pieces(dataset):
+    predictor = MaskRcnnPredictor.Load(ShippedCheckpoint(), expected_classes=("Cu", "CuAl"),
+                                       expected_config="default")
+    # What was shipped is the config as the code defines it (input size included).
+    assert predictor.config == CONFIGS["default"]
+    found = pieces = 0
+    for split in ("train", "test"):
+        for labeled in LoadCocoSplit(dataset, split).images:
+            detections = predictor.Predict(labeled.LoadRgb())
+            matches = MatchImage([(i.mask, i.piece_class) for i in labeled.instances],
+                                 [(d.mask, d.piece_class, d.score) for d in detections])
+            found += sum(called == instance.piece_class for instance, called
+                         in zip(labeled.instances, matches.predicted, strict=True))
+            pieces += len(labeled.instances)
+    assert pieces >= 6 and found >= 0.75 * pieces
 
 
 def test_detector_leaf_system_outputs_detections_in_the_diagram(trained):
