@@ -1,0 +1,55 @@
+"""Mask R-CNN checkpoints scored on every image of a dataset, both splits pooled.
+
+    python scripts/evaluate_whole_dataset.py runs/datasets/cu-cual-new-batch-s5 \
+        shipped runs/maskrcnn-cu-cual-440-ft288/best.pt
+
+For a set that no model was trained or chosen on (a second seed of a shifted batch, say),
+where `scrapsort evaluate` would score only its test split. Prints, per checkpoint and class,
+precision and recall with their counts (right / predicted / true), matched as in the
+evaluation harness. ``shipped`` names the shipped checkpoint.
+"""
+
+import argparse
+import pathlib
+import sys
+
+import torch
+
+from perception.datasets.coco import LoadCocoSplit
+from perception.evaluation.run import Evaluate
+from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
+from scrapsort.errors import UserInputError
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("dataset", type=pathlib.Path)
+    parser.add_argument("checkpoints", nargs="+", help="Mask R-CNN checkpoints, or 'shipped'")
+    parser.add_argument("--threads", type=int, default=2)
+    arguments = parser.parse_args()
+    torch.set_num_threads(arguments.threads)
+    try:
+        splits = [LoadCocoSplit(arguments.dataset, name) for name in ("train", "test")]
+        for checkpoint in arguments.checkpoints:
+            path = ShippedCheckpoint() if checkpoint == "shipped" else pathlib.Path(checkpoint)
+            predictor = MaskRcnnPredictor.Load(path)
+            counts: dict[str, list[int]] = {}
+            for split in splits:
+                metrics, _, _ = Evaluate(predictor, split)
+                for name, value in metrics.per_class.items():
+                    total = counts.setdefault(name, [0, 0, 0])
+                    total[0] += value.right
+                    total[1] += value.predicted_count
+                    total[2] += value.true_count
+            print(f"{checkpoint}: " + ", ".join(
+                f"{name} precision {100 * right / max(1, predicted):.1f}% recall "
+                f"{100 * right / max(1, true):.1f}% ({right}/{predicted}/{true})"
+                for name, (right, predicted, true) in counts.items()), flush=True)
+    except UserInputError as error:  # A bad dataset or checkpoint: one line, exit code 2.
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
