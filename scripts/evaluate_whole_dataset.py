@@ -17,7 +17,7 @@ import torch
 
 from perception.datasets.coco import LoadCocoSplit
 from perception.evaluation.run import Evaluate
-from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
+from perception.maskrcnn.predictor import CheckpointPath, MaskRcnnPredictor
 from scrapsort.errors import UserInputError
 
 
@@ -31,7 +31,7 @@ def main() -> int:
     try:
         splits = [LoadCocoSplit(arguments.dataset, name) for name in ("train", "test")]
         for checkpoint in arguments.checkpoints:
-            path = ShippedCheckpoint() if checkpoint == "shipped" else pathlib.Path(checkpoint)
+            path = CheckpointPath(checkpoint)
             predictor = MaskRcnnPredictor.Load(path)
             counts: dict[str, list[int]] = {}
             for split in splits:

@@ -50,9 +50,9 @@ def _Band(share: float) -> tuple[int, str]:
 
 
 def _Outcomes(dataset: pathlib.Path, checkpoint: str, split: str) -> None:
-    from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
+    from perception.maskrcnn.predictor import CheckpointPath, MaskRcnnPredictor
 
-    path = ShippedCheckpoint() if checkpoint == "shipped" else pathlib.Path(checkpoint)
+    path = CheckpointPath(checkpoint)
     predictor = MaskRcnnPredictor.Load(path)
     counts: dict[tuple[str, tuple[int, str]], Counter] = defaultdict(Counter)
     for labeled in LoadCocoSplit(dataset, split).images:

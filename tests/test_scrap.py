@@ -347,12 +347,12 @@ def test_dropped_cu_piece_comes_to_rest(tmp_path: pathlib.Path) -> None:
     # At rest: no net motion over the next half second. Its angular velocity at one instant
     # is no measure: point contact gives one point per convex part, and a piece resting on
     # three of them chatters at up to 2.5 rad/s (seen on an AMD EPYC, 2026-12-17) while its
-    # pose stays put to a hundredth of a millimetre.
+    # pose moves by a twentieth of a millimetre.
     simulator.AdvanceTo(1.5)
     X_WB = plant.EvalBodyPoseInWorld(plant_context, body)
-    X_settled_now = X_WB_settled.inverse() @ X_WB
+    X_BsettledB = X_WB_settled.inverse() @ X_WB
     assert np.linalg.norm(X_WB.translation() - X_WB_settled.translation()) < 0.5e-3
-    assert np.degrees(X_settled_now.rotation().ToAngleAxis().angle()) < 1.0
+    assert np.degrees(X_BsettledB.rotation().ToAngleAxis().angle()) < 1.0
 
 
 def test_config_loads_from_yaml() -> None:

@@ -18,6 +18,11 @@ def ShippedCheckpoint() -> pathlib.Path:
     return SHIPPED_CHECKPOINT
 
 
+def CheckpointPath(name: str) -> pathlib.Path:
+    """A checkpoint named on a command line: a file, or ``shipped`` for the shipped one."""
+    return ShippedCheckpoint() if name == "shipped" else pathlib.Path(name)
+
+
 def ForInference(model: torch.nn.Module) -> torch.nn.Module:
     """``model`` in eval mode with channels-last weights, which run oneDNN's faster CPU
     convolutions (the outputs are the same). Not for a model that is still training."""

@@ -205,16 +205,18 @@ def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
     classes = list(train_split.classes)
     torch.manual_seed(seed)
     model = BuildMaskRcnn(config, len(classes))
+    resuming = (out / "last.pt").is_file()
     if init is not None:  # Checked before the run folder is made.
         init = pathlib.Path(init)
         arguments["init"] = {"path": str(init.resolve()), "sha256": InitCheckpointDigest(init)}
-        _LoadInitWeights(model, init, classes, config_name)
+        if not resuming:  # A resumed run has its own weights; the digest guards the start.
+            _LoadInitWeights(model, init, classes, config_name)
     training_path = OpenRunFolder(out, arguments, TRAINING_FILE, "Mask R-CNN training run")
     torch.set_num_threads(threads or os.cpu_count() or 1)
     say = progress or (lambda message: print(message, file=sys.stderr, flush=True))
 
     rows, start_epoch, iteration, best, payload = [], 0, 0, -1.0, None
-    if (out / "last.pt").is_file():
+    if resuming:
         model, _, _, payload = LoadCheckpoint(out / "last.pt", tuple(classes), config_name)
     elif init is not None:
         say(f"starting from the weights of {init}")
