@@ -79,7 +79,7 @@ class GraspTrialConfig:
     scenes_per_batch: int = 20
     # After the lift, the gripper carries what it holds this far towards the bins (the mean of
     # their centres) at travel height, in the carry time of the grasp primitive
-    # (motion.move_duration), m; 0 judges at the top of the lift.
+    # (motion.carry_duration), m; 0 judges at the top of the lift.
     carry_distance: float = 0.3
     # How long the gripper holds after the lift (and the carry) before the judge looks, s: a
     # piece that slips out falls below the held height by then.

@@ -95,9 +95,9 @@ def _CarryAndLower(builder: MotionBuilder, target_bin: str, theta: float,
     bin_x, bin_y, bin_floor = geometry.bin_centers[target_bin]
     builder.MoveTo(TopDownGripperPose(bin_x, bin_y, geometry.floor_height
                                       + motion.travel_height, theta),
-                   motion.move_duration, "carry")
+                   motion.carry_duration, "carry")
     builder.MoveTo(TopDownGripperPose(bin_x, bin_y, bin_floor + motion.release_height, theta),
-                   motion.approach_duration / 2, "lower")
+                   motion.lower_duration, "lower")
 
 
 def _ShakeOff(builder: MotionBuilder, reclose: bool, geometry: PrimitiveGeometry) -> None:
@@ -139,7 +139,7 @@ def PlanGraspLift(x: float, y: float, theta: float, start_time: float,
     _ApproachCloseLift(builder, x, y, theta, geometry)
     if carry_to is not None and tuple(carry_to) != (x, y):
         builder.MoveTo(TopDownGripperPose(*carry_to, z_travel, theta),
-                       geometry.motion.move_duration, "carry")
+                       geometry.motion.carry_duration, "carry")
     return builder.Build()
 
 

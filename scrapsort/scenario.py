@@ -144,6 +144,10 @@ class MotionConfig:
     move_duration: float = 1.2
     approach_duration: float = 0.6
     lift_duration: float = 0.6
+    # Durations of the loaded segments of a grasp, s: the carry at travel height to above the
+    # bin, and the lowering from there to the release height.
+    carry_duration: float = 1.2
+    lower_duration: float = 0.3
     # Height above the bin floor at which the gripper releases a piece, m.
     release_height: float = 0.16
     # Opening commanded before a grasp, m (the 2F-85 opens up to 0.085).
@@ -448,7 +452,8 @@ def ValidateScenario(scenario: Scenario) -> None:
     if motion.release_retries < 0 or motion.clear_attempts < 0 or motion.shake_cycles < 1:
         raise UserInputError("motion.release_retries and motion.clear_attempts must be 0 "
                              "(none) or more, and motion.shake_cycles at least 1")
-    for name in ("shake_amplitude", "shake_period"):
+    for name in ("shake_amplitude", "shake_period", "move_duration", "approach_duration",
+                 "lift_duration", "carry_duration", "lower_duration", "push_duration"):
         if not getattr(motion, name) > 0.0:
             raise UserInputError(f"motion.{name} must be positive, got {getattr(motion, name)}")
     sleep = scenario.sleep
