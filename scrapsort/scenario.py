@@ -209,6 +209,12 @@ class PushGraspConfig:
     # Off by default: with the shipped network it turned collisions into misses and took
     # more actions to sort fewer pieces (README, Sec. VI-D).
     clear_finger_landing: bool = False
+    # Of the grasps left, prefer those whose pads close where the piece's top-down silhouette
+    # is at least this wide along the closing axis, m (grasp_mask.WideGripMask); 0 prefers
+    # none. The pads' force grows with the opening they close at, so a thin pinch across a
+    # wire or an edge holds weakly and drops the piece in the carry. Where no grasp left is
+    # that wide, the policy takes the best of the others.
+    minimum_grip_chord: float = 0.0
 
 
 @dataclasses.dataclass
@@ -443,7 +449,8 @@ def ValidateScenario(scenario: Scenario) -> None:
             raise UserInputError(f"episode.push_grasp.{name} must be within 0 to 1")
     if scenario.episode.push_grasp.push_candidates < 1:
         raise UserInputError("episode.push_grasp.push_candidates must be at least 1")
-    for name in ("failed_grasp_exclusion_radius", "failed_grasp_exclusion_angle"):
+    for name in ("failed_grasp_exclusion_radius", "failed_grasp_exclusion_angle",
+                 "minimum_grip_chord"):
         if not getattr(scenario.episode.push_grasp, name) >= 0.0:
             raise UserInputError(f"episode.push_grasp.{name} must be 0 (none) or positive")
     if scenario.episode.max_actions < 1:

@@ -22,6 +22,7 @@ from planning.gn.grasp_mask import (
     FingerLandingMask,
     SinglePieceMask,
     WallClearMask,
+    WideGripMask,
 )
 from planning.gn.heightmap import HeightmapFromObservation
 from planning.policies.push_grasp import PushGraspPolicy
@@ -203,3 +204,47 @@ def test_finger_landing_mask_keeps_the_fingers_off_neighbours_and_the_pieces_own
                       PushAction)
     unmasked = PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(observation, rng)
     assert isinstance(unmasked, GraspAction) and unmasked.theta == np.pi / 2
+
+
+def test_wide_grip_mask_measures_the_piece_across_the_pads_middles():
+    # The Cu piece is 40 mm long along world x and 8 mm wide. Pads closing along x (theta 0)
+    # close on its length, along y (theta pi/2) across its width.
+    heightmap = HeightmapFromObservation(SceneObservation([CU_PIECE]), CLASSES, size=224,
+                                         pixel_size=0.002)
+    angles = np.array([0.0, np.pi / 2])
+    center = RectangleCenter(*CU_PIECE[:4])
+    row, column = np.round(heightmap.WorldToPixels([center])[0]).astype(int)
+
+    def Allowed(minimum_chord):
+        return list(WideGripMask(heightmap, angles, 0.08, minimum_chord)[:, row, column])
+
+    assert Allowed(0.004) == [True, True]
+    assert Allowed(0.015) == [True, False]  # Across its 8 mm width: a thin pinch.
+    assert Allowed(0.03) == [True, False]
+    assert Allowed(0.06) == [False, False]  # Nothing here is 60 mm across.
+    # Where no piece is between the pads there is nothing to hold.
+    empty = np.round(heightmap.WorldToPixels([center + np.array([0.0, 0.1])])[0]).astype(int)
+    assert not WideGripMask(heightmap, angles, 0.08, 0.001)[:, empty[0], empty[1]].any()
+
+    class AcrossThenAlong(StubNetwork):
+        """Best across the piece (0.95), second along it (0.9), at its centre."""
+
+        def Predict(self, heightmap):
+            prediction = super().Predict(heightmap)
+            prediction.scores[0, prediction.row, prediction.column] = 0.9
+            return prediction
+
+    observation = SceneObservation([CU_PIECE])
+    rng = np.random.default_rng(0)
+
+    def Theta(minimum_grip_chord):
+        policy = PushGraspPolicy(AcrossThenAlong(0.95, center, theta=np.pi / 2),
+                                 PushGraspConfig(minimum_grip_chord=minimum_grip_chord),
+                                 MotionConfig())
+        grasp = policy(observation, rng)
+        assert isinstance(grasp, GraspAction) and grasp.target_bin == "Cu"
+        return grasp.theta
+
+    assert Theta(0.0) == np.pi / 2  # No preference: the network's best.
+    assert Theta(0.015) == 0.0  # The wide grip, though the network scores it lower.
+    assert Theta(0.1) == np.pi / 2  # No grasp is that wide: the best of the others.

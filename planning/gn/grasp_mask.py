@@ -2,7 +2,7 @@
 
 The heightmap covers the tray's floor only, so the network cannot see the walls; and a grasp
 that failed without moving anything fails again on the unchanged scene (the simulation is
-deterministic, the network does not learn during an episode). Four masks, True where
+deterministic, the network does not learn during an episode). Five masks, True where
 allowed:
 
 - WallClearMask: the open fingers' footprint (their outer faces along the closing axis, the
@@ -23,6 +23,8 @@ allowed:
   piece pressed away before the pads close. (The first grasp of seed 0 in the Sec. VI-D
   run: a finger's link landed on a neighbour 57 mm from the grasp's middle, 17 mm beyond
   the pad's face.)
+- WideGripMask: the piece is at least a given width across where the pads' middles meet,
+  so that they do not pinch a wire or an edge, which they hold weakly.
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
@@ -128,12 +130,13 @@ def FingerLandingMask(heightmap: Heightmap, angles: np.ndarray, opening: float) 
         for theta in angles])
 
 
-def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
-    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over exactly one
-    detection (counting those with at least OVERLAP_CELLS cells in the region), and that one
-    reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it), where the
-    pads' middles meet. A piece that only reaches into the region's side is caught by the
-    pads' ends and squeezed out of them."""
+def _PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray,
+                      opening: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For pads open by ``opening`` across angles[k] at each cell, (R, S, S) each: how many
+    detections have at least OVERLAP_CELLS cells in the region they close over; whether one
+    of those reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it); and the
+    silhouette chord of those pieces along the axis, m (their cells in the central strip
+    over the strip's cells per metre of its length)."""
     size = heightmap.size
     kernels = [ClosingRegionKernel(float(theta), opening, heightmap.pixel_size)
                for theta in angles]
@@ -142,6 +145,7 @@ def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) ->
     half = kernels[0].shape[0] // 2
     counts = np.zeros((len(angles), size, size), np.int32)
     central = np.zeros((len(angles), size, size), bool)
+    chord = np.zeros((len(angles), size, size), np.float32)
     for index in np.unique(heightmap.instances):
         if index < 0:
             continue
@@ -159,7 +163,30 @@ def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) ->
             # does not put the counted piece between the pads' middles.
             cells = cv2.filter2D(piece, -1, central_kernel, borderType=cv2.BORDER_CONSTANT)
             central[rotation, r0:r1, c0:c1] |= counted & (cells >= 0.5)
+            chord[rotation, r0:r1, c0:c1] += np.where(
+                counted, cells * opening / float(central_kernel.sum()), 0.0)
+    return counts, central, chord
+
+
+def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
+    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over exactly one
+    detection (counting those with at least OVERLAP_CELLS cells in the region), and that one
+    reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it), where the
+    pads' middles meet. A piece that only reaches into the region's side is caught by the
+    pads' ends and squeezed out of them."""
+    counts, central, _ = _PiecesClosedOver(heightmap, angles, opening)
     return (counts == 1) & central
+
+
+def WideGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
+                 minimum_chord: float) -> np.ndarray:
+    """(R, S, S) bool: the pieces the pads close over (as SinglePieceMask counts them) are at
+    least ``minimum_chord`` across along the closing axis, on average over the central strip
+    (a top-down silhouette's width where the pads' middles meet, about the opening at which
+    they close). The pads hold a piece with a force that grows with that opening (Modelling
+    notes, 2F-85), so a thin pinch across a wire or an edge holds weakly."""
+    _, _, chord = _PiecesClosedOver(heightmap, angles, opening)
+    return chord >= minimum_chord
 
 
 def ClassClosedOver(heightmap: Heightmap, theta: float, row: int, column: int,

@@ -19,7 +19,9 @@
 open fingers clear the tray walls, which the heightmap does not show; a grasp that failed
 on the unchanged scene is not repeated; (``single_piece_grasps``) the pads close over
 exactly one detected piece; and (``clear_finger_landing``, off by default) the open fingers
-land on free floor, not on a piece. With none left, the policy pushes.
+land on free floor, not on a piece. With none left, the policy pushes. Of the grasps left, it
+prefers (``minimum_grip_chord``) those where the piece is wide enough across the pads'
+middles not to be a thin pinch, which the pads hold weakly.
 """
 
 from typing import Protocol
@@ -35,6 +37,7 @@ from planning.gn.grasp_mask import (
     FingerLandingMask,
     SinglePieceMask,
     WallClearMask,
+    WideGripMask,
 )
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import GraspPrediction, RotationAngles
@@ -109,7 +112,8 @@ class PushGraspPolicy:
                   observation: Observation) -> GraspPrediction | None:
         """The network's best grasp that clears the walls, has not failed on this scene,
         (with ``single_piece_grasps``) closes over exactly one piece and (with
-        ``clear_finger_landing``) lands its fingers on free floor."""
+        ``clear_finger_landing``) lands its fingers on free floor; of those, the ones whose
+        pads close where the piece is at least ``minimum_grip_chord`` across, if any."""
         angles = RotationAngles(self._network.config)
         allowed = WallClearMask(heightmap, angles, observation.workspace,
                                 self._motion.pregrasp_opening)
@@ -120,6 +124,11 @@ class PushGraspPolicy:
             allowed &= SinglePieceMask(heightmap, angles, self._motion.pregrasp_opening)
         if self._config.clear_finger_landing:
             allowed &= FingerLandingMask(heightmap, angles, self._motion.pregrasp_opening)
+        if self._config.minimum_grip_chord > 0.0:
+            wide = allowed & WideGripMask(heightmap, angles, self._motion.pregrasp_opening,
+                                          self._config.minimum_grip_chord)
+            if wide.any():
+                allowed = wide  # A preference: a thin pinch still beats no grasp.
         return BestAllowedGrasp(prediction, allowed, heightmap, self._network.config)
 
     def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
