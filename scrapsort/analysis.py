@@ -17,6 +17,10 @@ from scrapsort.errors import UserInputError
 CONFIDENCE_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0001)
 # Clutter bins: pieces within CLUTTER_RADIUS of the grasp point, [low, high).
 CLUTTER_BINS = ((0, 1), (1, 2), (2, 4), (4, 1000))
+# Bins of the pads' opening when they closed (a grasp record's width_at_close), mm, [low,
+# high): the first is pads closed on nothing; the force they hold a piece with grows with the
+# opening below 30 mm (README, Modelling notes, 2F-85), so the thin grasps come next.
+WIDTH_AT_CLOSE_BINS_MM = (0.0, 0.5, 6.0, 12.0, 20.0, 1000.0)
 SORTED = "sorted_correctly"
 
 
@@ -76,6 +80,23 @@ def _ClutterBin(record: dict) -> str:
                  if bounds[0] <= near < bounds[1]), "?")
 
 
+def _WidthLabels() -> list[str]:
+    """The WIDTH_AT_CLOSE_BINS_MM labels, in order."""
+    edges = WIDTH_AT_CLOSE_BINS_MM
+    return [f"{low:g}-{high:g} mm" if high < edges[-1] else f">={low:g} mm"
+            for low, high in zip(edges[:-1], edges[1:], strict=True)]
+
+
+def _WidthBin(record: dict) -> str:
+    """The WIDTH_AT_CLOSE_BINS_MM label of a grasp record's pad opening at closing."""
+    width = record.get("width_at_close")
+    edges = WIDTH_AT_CLOSE_BINS_MM
+    for label, low, high in zip(_WidthLabels(), edges[:-1], edges[1:], strict=True):
+        if width is not None and low <= 1000.0 * width < high:
+            return label
+    return "?"
+
+
 def _GraspStats(grasps: list[dict]) -> dict:
     successes = sum(1 for r in grasps if r["outcome"] == SORTED)
     return {"grasps": len(grasps), "successes": successes,
@@ -122,6 +143,8 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         by_class.setdefault(record["parameters"].get("target_bin", "?"), []).append(record)
     by_clutter = {label: _GraspStats([r for r in grasps if _ClutterBin(r) == label])
                   for label in map(_ClutterLabel, CLUTTER_BINS)}
+    width_labels = _WidthLabels() + ["?"]
+    by_width = {label: [r for r in grasps if _WidthBin(r) == label] for label in width_labels}
     def CausesBy(key) -> dict[str, dict[str, int]]:
         table: dict[str, dict[str, int]] = {}
         for record in grasps:
@@ -136,6 +159,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
                 return f"{low:.1f}-{min(high, 1.0):.1f}"
         return "?"
 
+    causes_by_width = CausesBy(_WidthBin)
     calibration = []
     for low, high in zip(CONFIDENCE_BINS[:-1], CONFIDENCE_BINS[1:], strict=True):
         chosen = [r for r in grasps if low <= r["confidence"] < high]
@@ -163,9 +187,13 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         "recovery_per_class": recovery,
         "grasps_by_target_class": {k: _GraspStats(v) for k, v in sorted(by_class.items())},
         "grasps_by_clutter": by_clutter,
+        "grasps_by_width_at_close": {k: _GraspStats(v) for k, v in by_width.items() if v},
         "grasp_failure_causes_by_target_class": CausesBy(
             lambda r: r["parameters"].get("target_bin", "?")),
         "grasp_failure_causes_by_clutter": CausesBy(_ClutterBin),
+        "grasp_failure_causes_by_width_at_close": {
+            label: causes_by_width[label] for label in width_labels
+            if label in causes_by_width},
         "grasp_failure_causes_by_confidence": CausesBy(ConfidenceBin),
         "confidence_calibration": calibration,
         "peak_finger_forces": [r["peak_finger_contact_force"] for r in grasps],

@@ -126,6 +126,8 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
     for analysis, label in zip(analyses, labels, strict=True):
         for key, title in (("grasp_failure_causes_by_target_class", "target class"),
                            ("grasp_failure_causes_by_clutter", "pieces within 5 cm"),
+                           ("grasp_failure_causes_by_width_at_close",
+                            "pad opening at closing"),
                            ("grasp_failure_causes_by_confidence", "grasp confidence")):
             table = analysis.get(key, {})
             if not table:

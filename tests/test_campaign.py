@@ -83,11 +83,12 @@ def _WriteEpisode(folder, summary, records):
 
 
 def _Record(index, action_type, outcome, cause=None, confidence=1.0, force=10.0, near=1,
-            target="Cu"):
+            target="Cu", width=None):
     return {"index": index, "start_time": float(index), "end_time": index + 1.0,
             "action_type": action_type, "parameters": {"target_bin": target},
             "confidence": confidence, "outcome": outcome, "failure_cause": cause,
-            "peak_finger_contact_force": force, "pieces_near_action": near}
+            "peak_finger_contact_force": force, "pieces_near_action": near,
+            "width_at_close": width}
 
 
 @pytest.fixture
@@ -105,8 +106,9 @@ def fixed_campaign(tmp_path):
         "pushes": 1, "bin_contents": {"Cu": {"Cu": 1}, "CuAl": {"CuAl": 1}},
         "pieces_per_class": {"Cu": 1, "CuAl": 1}}, [
         _Record(0, "push", "pushed"),
-        _Record(1, "grasp", "sorted_correctly", confidence=0.9, near=0),
-        _Record(2, "grasp", "sorted_correctly", confidence=0.7, near=2, target="CuAl"),
+        _Record(1, "grasp", "sorted_correctly", confidence=0.9, near=0, width=0.004),
+        _Record(2, "grasp", "sorted_correctly", confidence=0.7, near=2, target="CuAl",
+                width=0.025),
     ])
     _WriteEpisode(out / "episodes" / "seed_000001", {
         **base, "pieces_total": 2, "pieces_sorted_correctly": 1, "pieces_in_wrong_bin": 1,
@@ -118,10 +120,10 @@ def fixed_campaign(tmp_path):
             {"after_action": 1, "start_time": 2.0, "end_time": 2.5, "target_bin": "Cu",
              "pieces": ["scrap_001"], "pieces_into_bins": {"scrap_001": "Cu"},
              "still_held": []}]}, [
-        {**_Record(0, "grasp", "missed", "missed", confidence=0.3, force=0.0, near=3),
-         "snapshot": "snapshots/action_000.png"},
-        _Record(1, "grasp", "wrong_bin", "wrong_bin", confidence=0.9, near=0),
-        _Record(2, "grasp", "sorted_correctly", confidence=0.9, near=1),
+        {**_Record(0, "grasp", "missed", "missed", confidence=0.3, force=0.0, near=3,
+                   width=0.0), "snapshot": "snapshots/action_000.png"},
+        _Record(1, "grasp", "wrong_bin", "wrong_bin", confidence=0.9, near=0, width=0.0045),
+        _Record(2, "grasp", "sorted_correctly", confidence=0.9, near=1, width=0.006),
     ])
     snapshots = out / "episodes" / "seed_000001" / "snapshots"
     snapshots.mkdir()
@@ -158,6 +160,14 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     assert a["grasp_failure_causes_by_target_class"]["CuAl"]["missed"] == 0
     assert a["grasp_failure_causes_by_clutter"]["2-3"]["missed"] == 1  # 3 pieces nearby.
     assert a["grasp_failure_causes_by_confidence"]["0.2-0.4"]["missed"] == 1
+    # Pad openings at closing 4, 25, 0, 4.5 and 6 mm (the bins' edges are [low, high)).
+    assert list(a["grasps_by_width_at_close"]) == ["0-0.5 mm", "0.5-6 mm", "6-12 mm",
+                                                   ">=20 mm"]
+    assert a["grasps_by_width_at_close"]["0.5-6 mm"] == {"grasps": 2, "successes": 1,
+                                                         "success_rate": 0.5}
+    assert a["grasps_by_width_at_close"]["6-12 mm"]["successes"] == 1
+    assert a["grasp_failure_causes_by_width_at_close"]["0-0.5 mm"]["missed"] == 1
+    assert a["grasp_failure_causes_by_width_at_close"]["0.5-6 mm"]["wrong_bin"] == 1
 
 
 def test_report_links_resolve_to_files(fixed_campaign, tmp_path):
