@@ -34,7 +34,7 @@ from planning.gn.network import (
 )
 from planning.gn.rewards import GraspReward, RecordReward
 from planning.policies.heuristic import HeuristicPolicy
-from planning.policies.oracle import BRUSH_HALF_THICKNESS
+from planning.policies.oracle import BRUSH_HALF_THICKNESS, FingersClearWalls
 from planning.policies.push_grasp import ChoosesPush, PushGraspPolicy
 from planning.policies.push_sampling import CONTACT_GAP
 from planning.policy_system import PolicyRequest, PolicySystem
@@ -434,19 +434,25 @@ def test_baseline_grasps_only_the_isolated_piece():
 
 def test_baseline_needs_room_for_the_pads():
     policy = HeuristicPolicy(OracleConfig(), MotionConfig())
-    # Two parallel pieces 25 mm apart: isolated, but a pad would land on the other piece.
+    # Two parallel pieces (along x) 25 mm apart: isolated, but closing across either one, a
+    # pad would land on the other. It closes at a slant instead (22.5 degrees from the
+    # piece's length), where the fingers clear the neighbour.
     pair = [(300, 236, 333, 243, "Cu"), (300, 263, 333, 270, "Cu")]
-    assert isinstance(policy(SceneObservation(pair), np.random.default_rng(0)), PushAction)
+    slanted = policy(SceneObservation(pair), np.random.default_rng(0))
+    assert isinstance(slanted, GraspAction)
+    assert abs(np.sin(slanted.theta)) == pytest.approx(np.sin(np.pi / 8), abs=0.01)
     # The same pieces end to end, 25 mm apart: the pads close beside them, on free floor.
     in_line = [(300, 236, 333, 243, "Cu"), (354, 236, 387, 243, "Cu")]
     assert isinstance(policy(SceneObservation(in_line), np.random.default_rng(0)), GraspAction)
     # A parallel neighbour 50-58 mm away lies beyond the pads but under a finger's link (each
     # finger reaches 18 mm beyond its pad's face): a push. At 62-71 mm the fingers clear it.
     under_link = [(300, 236, 333, 243, "Cu"), (300, 280, 333, 287, "Cu")]
-    assert isinstance(policy(SceneObservation(under_link), np.random.default_rng(0)),
-                      PushAction)
+    slanted = policy(SceneObservation(under_link), np.random.default_rng(0))
+    assert isinstance(slanted, GraspAction) and abs(np.sin(slanted.theta)) < 0.99
     beyond = [(300, 236, 333, 243, "Cu"), (300, 290, 333, 297, "Cu")]
-    assert isinstance(policy(SceneObservation(beyond), np.random.default_rng(0)), GraspAction)
+    across = policy(SceneObservation(beyond), np.random.default_rng(0))
+    assert isinstance(across, GraspAction)
+    assert abs(np.sin(across.theta)) == pytest.approx(1.0, abs=0.01)
     # A piece wider than the open pads (90 mm square) is never grasped.
     wide = [(283, 203, 356, 276, "Cu")]
     assert isinstance(policy(SceneObservation(wide), np.random.default_rng(0)), PushAction)
@@ -460,11 +466,29 @@ def test_baseline_keeps_the_open_fingers_off_the_walls():
     # clearance; the pad centres alone (0.043 m out) would seem clear of it.
     near_wall = (300, 100, 333, 107, "Cu")
     assert RectangleCenter(*near_wall[:4])[1] == pytest.approx(0.167, abs=0.001)
-    assert isinstance(policy(SceneObservation([near_wall]), np.random.default_rng(0)),
-                      PushAction)
-    # 12 mm farther in, the fingers clear it.
+    opening = MotionConfig().pregrasp_opening
+    assert not FingersClearWalls(RectangleCenter(*near_wall[:4]), np.pi / 2, opening,
+                                 WORKSPACE)
+    # So it closes at the direction nearest to across whose fingers clear the wall: 45
+    # degrees from the piece's length (22.5 degrees does not clear it).
+    grasp = policy(SceneObservation([near_wall]), np.random.default_rng(0))
+    assert isinstance(grasp, GraspAction)
+    np.testing.assert_allclose([grasp.x, grasp.y], RectangleCenter(*near_wall[:4]), atol=0.001)
+    assert abs(np.sin(grasp.theta)) == pytest.approx(np.sin(np.pi / 4), abs=0.01)
+    assert FingersClearWalls(np.array([grasp.x, grasp.y]), grasp.theta, opening, WORKSPACE)
+    for nearer_across in (np.pi / 2 - np.pi / 8, np.pi / 2 + np.pi / 8):
+        assert not FingersClearWalls(np.array([grasp.x, grasp.y]), nearer_across, opening,
+                                     WORKSPACE)
+    # 12 mm farther in, the fingers clear it across the piece.
     inside = (300, 110, 333, 117, "Cu")
-    assert isinstance(policy(SceneObservation([inside]), np.random.default_rng(0)), GraspAction)
+    across = policy(SceneObservation([inside]), np.random.default_rng(0))
+    assert isinstance(across, GraspAction)
+    assert abs(np.sin(across.theta)) == pytest.approx(1.0, abs=0.01)
+    # An isolated piece that is graspable across is taken across, before another piece that
+    # is graspable only at another direction.
+    both = policy(SceneObservation([near_wall, (300, 236, 333, 243, "CuAl")]),
+                  np.random.default_rng(0))
+    assert both.target_bin == "CuAl" and abs(np.sin(both.theta)) == pytest.approx(1.0, abs=0.01)
 
 
 def test_no_policy_lands_the_brush_on_a_wall_for_a_piece_in_a_corner():

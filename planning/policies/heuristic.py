@@ -2,9 +2,10 @@
 
 It does not learn: it grasps a piece only when the piece is isolated (no other piece within
 OracleConfig.isolation_clearance) and the open pads have room around it, closing across the
-piece's principal axis at its centroid; otherwise it pushes at random, from a uniformly chosen
-point on the pieces' boundaries in a uniformly random direction, trying again until the push
-fits in the tray.
+piece's principal axis at its centroid, or, when no isolated piece has room that way, at
+another direction (ALTERNATIVE_DIRECTIONS: a piece along a wall is grasped along its length);
+otherwise it pushes at random, from a uniformly chosen point on the pieces' boundaries in a
+uniformly random direction, trying again until the push fits in the tray.
 """
 
 import numpy as np
@@ -38,6 +39,11 @@ PAD_END_MARGIN = 0.003
 OPENING_MARGIN = 0.008
 # Random pushes drawn before giving up on finding one that fits.
 RANDOM_PUSH_TRIES = 100
+# When no isolated piece can be grasped across its principal axis (the fingers would land on
+# a wall or a neighbour), these directions are tried, in eighths of a half turn away from
+# across; 4 closes along the piece. A piece lying along a wall is then grasped along its
+# length instead of waiting for a push, which cannot get behind it.
+ALTERNATIVE_DIRECTIONS = (1, -1, 2, -2, 3, -3, 4)
 
 
 class HeuristicPolicy:
@@ -60,20 +66,29 @@ class HeuristicPolicy:
 
     def _IsolatedGrasp(self, pieces: list[SeenPiece],
                        observation: Observation) -> GraspAction | None:
-        """A grasp of the clearest isolated piece whose pads have room, or None."""
+        """A grasp at the centroid of the clearest isolated piece whose pads have room
+        closing across its principal axis; with none, of the clearest one whose pads have
+        room at another direction, the nearest to across first (ALTERNATIVE_DIRECTIONS); or
+        None."""
         clearances = NearestOtherDistances(pieces)
-        for index in np.argsort(-clearances, kind="stable"):
-            if clearances[index] < self._oracle.isolation_clearance:
-                break
-            piece = pieces[index]
-            others = [other.xy for i, other in enumerate(pieces) if i != index]
-            others_xy = np.vstack(others) if others else np.zeros((0, 2))
-            center = piece.centroid_xy
-            major = LocalMajorAxisAngle(piece.xy, center, radius=np.inf)
-            theta = float(np.arctan2(np.cos(major), -np.sin(major)))  # major + pi / 2.
-            if self._PadsHaveRoom(piece, others_xy, center, theta, observation):
-                return GraspAction(x=float(center[0]), y=float(center[1]), theta=theta,
-                                   target_bin=piece.detection.piece_class, confidence=1.0)
+        isolated = [index for index in np.argsort(-clearances, kind="stable")
+                    if clearances[index] >= self._oracle.isolation_clearance]
+        for turns in ((0,), ALTERNATIVE_DIRECTIONS):
+            for index in isolated:
+                piece = pieces[index]
+                others = [other.xy for i, other in enumerate(pieces) if i != index]
+                others_xy = np.vstack(others) if others else np.zeros((0, 2))
+                center = piece.centroid_xy
+                major = LocalMajorAxisAngle(piece.xy, center, radius=np.inf)
+                across = float(np.arctan2(np.cos(major), -np.sin(major)))  # major + pi / 2.
+                for turn in turns:
+                    theta = float(np.arctan2(np.sin(across + turn * np.pi / 8),
+                                             np.cos(across + turn * np.pi / 8)))
+                    if self._PadsHaveRoom(piece, others_xy, center, theta, observation):
+                        return GraspAction(x=float(center[0]), y=float(center[1]),
+                                           theta=theta,
+                                           target_bin=piece.detection.piece_class,
+                                           confidence=1.0)
         return None
 
     def _PadsHaveRoom(self, piece: SeenPiece, others_xy: np.ndarray, center: np.ndarray,
