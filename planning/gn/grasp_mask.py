@@ -23,8 +23,8 @@ allowed:
   piece pressed away before the pads close. (The first grasp of seed 0 in the Sec. VI-D
   run: a finger's link landed on a neighbour 57 mm from the grasp's middle, 17 mm beyond
   the pad's face.)
-- WideGripMask: the piece is at least a given width across where the pads' middles meet,
-  so that they do not pinch a wire or an edge, which they hold weakly.
+- WideGripMask: the piece's silhouette is at least a given width across where the pads'
+  middles meet, meant to keep them from pinching a wire or an edge, which they hold weakly.
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
@@ -182,9 +182,11 @@ def WideGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
                  minimum_chord: float) -> np.ndarray:
     """(R, S, S) bool: the pieces the pads close over (as SinglePieceMask counts them) are at
     least ``minimum_chord`` across along the closing axis, on average over the central strip
-    (a top-down silhouette's width where the pads' middles meet, about the opening at which
-    they close). The pads hold a piece with a force that grows with that opening (Modelling
-    notes, 2F-85), so a thin pinch across a wire or an edge holds weakly."""
+    (a top-down silhouette's width where the pads' middles meet). The pads hold a piece with
+    a force that grows with the opening they close at (Modelling notes, 2F-85), so a thin
+    pinch across a wire or an edge holds weakly. The silhouette's width turned out not to
+    tell that opening on the Sec. VI-D piles (README), so the policy does not use this by
+    default."""
     _, _, chord = _PiecesClosedOver(heightmap, angles, opening)
     return chord >= minimum_chord
 
