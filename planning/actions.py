@@ -13,6 +13,8 @@ class GraspAction:
         theta: Direction of the line between the pads in the world xy plane, rad.
         target_bin: The class whose bin the piece goes to.
         confidence: The policy's confidence that the grasp succeeds, in [0, 1].
+        opening: The pads' opening for the descent, m; None opens them to the motion
+            config's pre-grasp opening.
     """
 
     x: float
@@ -20,6 +22,7 @@ class GraspAction:
     theta: float
     target_bin: str
     confidence: float = 1.0
+    opening: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)

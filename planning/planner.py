@@ -485,4 +485,6 @@ def _ActionParameters(action: Action) -> dict:
                   "theta": round(action.theta, 5)}
     if isinstance(action, GraspAction):
         parameters["target_bin"] = action.target_bin
+        if action.opening is not None:
+            parameters["opening"] = round(action.opening, 5)
     return parameters

@@ -48,10 +48,12 @@ def PlanGrasp(action: GraspAction, start_time: float, X_WT_start: RigidTransform
     motion = geometry.motion
     theta = NearestEquivalentAngle(action.theta, ClosingAxisAngle(X_WT_start))
     z_travel = geometry.floor_height + motion.travel_height
+    opening = motion.pregrasp_opening if action.opening is None else action.opening
     builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
+    builder.SetOpening(opening)  # The pads narrow on the way.
     builder.MoveTo(TopDownGripperPose(action.x, action.y, z_travel, theta),
                    motion.move_duration, "move_to_grasp")
-    _ApproachCloseLift(builder, action.x, action.y, theta, geometry)
+    _ApproachCloseLift(builder, action.x, action.y, theta, geometry, opening)
     _CarryAndLower(builder, action.target_bin, theta, geometry)
     builder.SetOpening(motion.pregrasp_opening)
     builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release")
@@ -144,8 +146,9 @@ def PlanGraspLift(x: float, y: float, theta: float, start_time: float,
 
 
 def _ApproachCloseLift(builder: MotionBuilder, x: float, y: float, theta: float,
-                       geometry: PrimitiveGeometry) -> None:
-    """From above (x, y): down to the pre-grasp height, approach, close, lift to travel."""
+                       geometry: PrimitiveGeometry, opening: float | None = None) -> None:
+    """From above (x, y): down to the pre-grasp height, approach, close (from ``opening``,
+    by default the pre-grasp opening), lift to travel."""
     motion = geometry.motion
     floor = geometry.floor_height
     z_grasp = floor + motion.fingertip_clearance + FINGERTIP_BEYOND_TCP
@@ -154,7 +157,8 @@ def _ApproachCloseLift(builder: MotionBuilder, x: float, y: float, theta: float,
     builder.MoveTo(TopDownGripperPose(x, y, z_grasp, theta), motion.approach_duration,
                    "approach")
     builder.SetOpening(0.0)
-    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "close")
+    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening if opening is None
+                                        else opening), "close")
     builder.MoveTo(TopDownGripperPose(x, y, floor + motion.travel_height, theta),
                    motion.lift_duration, "lift")
 

@@ -215,6 +215,13 @@ class PushGraspConfig:
     # wire or an edge holds weakly and drops the piece in the carry. Where no grasp left is
     # that wide, the policy takes the best of the others.
     minimum_grip_chord: float = 0.0
+    # Open the pads for the descent only as wide as the piece between them needs
+    # (grasp_mask.FittedOpening): the reach of its heightmap cells along the closing axis plus
+    # ``fitted_opening_clearance`` (m) beyond each end, at most motion.pregrasp_opening. The
+    # fingers then land inside the region the single-piece rule checks, not at its ends,
+    # where a neighbour may lie. Off: always the pre-grasp opening.
+    fit_pregrasp_opening: bool = False
+    fitted_opening_clearance: float = 0.012
 
 
 @dataclasses.dataclass
@@ -449,6 +456,8 @@ def ValidateScenario(scenario: Scenario) -> None:
             raise UserInputError(f"episode.push_grasp.{name} must be within 0 to 1")
     if scenario.episode.push_grasp.push_candidates < 1:
         raise UserInputError("episode.push_grasp.push_candidates must be at least 1")
+    if not scenario.episode.push_grasp.fitted_opening_clearance > 0.0:
+        raise UserInputError("episode.push_grasp.fitted_opening_clearance must be positive")
     for name in ("failed_grasp_exclusion_radius", "failed_grasp_exclusion_angle",
                  "minimum_grip_chord"):
         if not getattr(scenario.episode.push_grasp, name) >= 0.0:

@@ -20,6 +20,7 @@ from planning.gn.grasp_mask import (
     ClosingRegionKernel,
     ExclusionMask,
     FingerLandingMask,
+    FittedOpening,
     SinglePieceMask,
     WallClearMask,
     WideGripMask,
@@ -248,3 +249,28 @@ def test_wide_grip_mask_measures_the_piece_across_the_pads_middles():
     assert Theta(0.0) == np.pi / 2  # No preference: the network's best.
     assert Theta(0.015) == 0.0  # The wide grip, though the network scores it lower.
     assert Theta(0.1) == np.pi / 2  # No grasp is that wide: the best of the others.
+
+
+def test_fitted_opening_passes_the_piece_by_the_clearance_and_no_more():
+    # The 40 x 8 mm Cu piece along world x: across it the pads need to pass its 8 mm width,
+    # along it its 40 mm length; a cell's half width is added to the cells' reach.
+    heightmap = HeightmapFromObservation(SceneObservation([CU_PIECE]), CLASSES, size=224,
+                                         pixel_size=0.002)
+    center = RectangleCenter(*CU_PIECE[:4])
+    row, column = np.round(heightmap.WorldToPixels([center])[0]).astype(int)
+    across = FittedOpening(heightmap, np.pi / 2, row, column, 0.08, clearance=0.012)
+    along = FittedOpening(heightmap, 0.0, row, column, 0.08, clearance=0.012)
+    assert 2 * (0.004 + 0.012) <= across <= 2 * (0.004 + 0.012) + 0.008
+    assert 2 * (0.020 + 0.012) <= along <= 2 * (0.020 + 0.012) + 0.008
+    assert FittedOpening(heightmap, 0.0, row, column, 0.05, clearance=0.012) == 0.05
+    # Nothing between the pads: the full opening.
+    assert FittedOpening(heightmap, 0.0, row + 40, column, 0.08, clearance=0.012) == 0.08
+    # The policy passes it on with its grasp, only when asked to.
+    network = StubNetwork(0.95, center, theta=np.pi / 2)
+    observation = SceneObservation([CU_PIECE])
+    rng = np.random.default_rng(0)
+    assert PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(
+        observation, rng).opening is None
+    fitted = PushGraspPolicy(network, PushGraspConfig(fit_pregrasp_opening=True),
+                             MotionConfig())(observation, rng)
+    assert fitted.opening < 0.05

@@ -1,6 +1,7 @@
 """The planner's state machine on its own, with its inputs fixed (planning/planner.py)."""
 
 import numpy as np
+import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
@@ -11,7 +12,7 @@ from planning.actions import GraspAction
 from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.motion import TopDownGripperPose
 from planning.planner import ARM_STUCK_ERROR, Mode, Planner
-from planning.primitives import PrimitiveGeometry
+from planning.primitives import PlanGrasp, PrimitiveGeometry
 from scrapsort.scenario import EpisodeConfig, MotionConfig
 
 # Body indices of the fixed poses: the world, the tcp's body, one piece, the brush, the two
@@ -92,3 +93,27 @@ def test_a_piece_left_on_the_gripper_is_taken_back_over_the_bin_once_before_the_
     (clear,) = later.clears
     assert (clear.after_action, clear.target_bin, clear.pieces) == (0, "Cu", ["scrap_001"])
     assert clear.still_held == ["scrap_001"] and clear.pieces_into_bins == {}
+
+
+def test_a_grasp_with_its_own_opening_narrows_the_pads_on_the_way_and_opens_them_fully_after():
+    geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
+                                 bin_centers={"Cu": BIN_CU}, motion=MotionConfig(),
+                                 gripper_speed=0.1, X_WBrushHome=RigidTransform())
+    full = MotionConfig().pregrasp_opening
+
+    def Plan(opening):
+        return PlanGrasp(GraspAction(x=0.45, y=0.0, theta=0.0, target_bin="Cu",
+                                     opening=opening), 0.0, X_WT_HOME, geometry)
+
+    for opening, expected in ((None, full), (0.03, 0.03)):
+        plan = Plan(opening)
+        approach_start, approach_end = plan.phases["approach"]
+        assert plan.OpeningAt(0.0) == expected
+        assert plan.OpeningAt((approach_start + approach_end) / 2) == expected
+        close_start, close_end = plan.phases["close"]
+        assert plan.OpeningAt(close_start) == 0.0
+        # The pads need opening / speed to close; the hold waits that plus a quarter second.
+        assert close_end - close_start == pytest.approx(geometry.CloseDuration(expected))
+        release_start, _ = plan.phases["release"]
+        assert plan.OpeningAt(release_start) == full
+    assert Plan(0.03).end_time < Plan(None).end_time

@@ -191,6 +191,30 @@ def WideGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
     return chord >= minimum_chord
 
 
+def FittedOpening(heightmap: Heightmap, theta: float, row: int, column: int, opening: float,
+                  clearance: float) -> float:
+    """The pads' opening for a grasp at cell (row, column) across ``theta``: wide enough to
+    pass ``clearance`` beyond each end of the detections' cells between pads open by
+    ``opening`` (the region SinglePieceMask checks holds one piece), at most ``opening``.
+
+    Narrower fingers land nearer the piece, inside that region, instead of at its ends, where
+    a neighbour may lie (the Sec. VI-D collisions: a finger on a piece of the pile).
+    """
+    kernel = ClosingRegionKernel(theta, opening, heightmap.pixel_size) > 0
+    half = kernel.shape[0] // 2
+    size = heightmap.size
+    r0, r1 = max(row - half, 0), min(row + half + 1, size)
+    c0, c1 = max(column - half, 0), min(column + half + 1, size)
+    region = kernel[r0 - row + half:r1 - row + half, c0 - column + half:c1 - column + half]
+    rows, columns = np.nonzero(region & (heightmap.instances[r0:r1, c0:c1] >= 0))
+    if len(rows) == 0:
+        return opening
+    dx = (columns + c0 - column) * heightmap.pixel_size
+    dy = (rows + r0 - row) * heightmap.pixel_size
+    reach = float(np.max(np.abs(dx * np.cos(theta) + dy * np.sin(theta))))
+    return min(opening, 2.0 * (reach + heightmap.pixel_size / 2 + clearance))
+
+
 def ClassClosedOver(heightmap: Heightmap, theta: float, row: int, column: int,
                     opening: float) -> str | None:
     """The class with the most cells in the region that pads open by ``opening`` across

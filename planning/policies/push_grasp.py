@@ -10,7 +10,8 @@
    of a piece. With none either (a piece in a corner, where no sweep gets behind it) the
    policy grasps if it has a grasp, else does nothing: a brush landing on a wall is knocked
    out of the pads, which would end the episode anyway.
-3. Otherwise grasp at (x, y, theta) and carry the piece to the bin of the class of the masks
+3. Otherwise grasp at (x, y, theta) (with ``fit_pregrasp_opening``, the pads opened only as
+   wide as the piece between them needs) and carry the piece to the bin of the class of the masks
    the pads close over (the paper takes the mask under (x, y), but the network may aim at
    the floor beside a piece, whose nearest mask can be another piece's); where the closing
    region shows none, the class of the nearest heightmap cell that shows one.
@@ -35,6 +36,7 @@ from planning.gn.grasp_mask import (
     ClassClosedOver,
     ExclusionMask,
     FingerLandingMask,
+    FittedOpening,
     SinglePieceMask,
     WallClearMask,
     WideGripMask,
@@ -105,8 +107,14 @@ class PushGraspPolicy:
             nearest = min(pieces, key=lambda piece: float(
                 np.min(np.linalg.norm(piece.xy - point, axis=1))))
             target_bin = nearest.detection.piece_class
+        opening = None
+        if self._config.fit_pregrasp_opening:
+            opening = FittedOpening(heightmap, prediction.theta, prediction.row,
+                                    prediction.column, self._motion.pregrasp_opening,
+                                    self._config.fitted_opening_clearance)
         return GraspAction(x=prediction.x, y=prediction.y, theta=prediction.theta,
-                           target_bin=target_bin, confidence=prediction.confidence)
+                           target_bin=target_bin, confidence=prediction.confidence,
+                           opening=opening)
 
     def BestGrasp(self, prediction: GraspPrediction, heightmap: Heightmap,
                   observation: Observation) -> GraspPrediction | None:
