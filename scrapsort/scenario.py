@@ -304,8 +304,9 @@ class Scenario:
     num_pieces: int = 20
     # The scrap batch: classes, sizes, appearance.
     scrap: ScrapConfig = dataclasses.field(default_factory=ScrapConfig)
-    # Physics: discrete SAP plant; point contact everywhere except between the compliant
-    # gripper pads and the pieces (hydroelastic patches).
+    # Physics: discrete SAP plant; hydroelastic patches between the compliant pieces, pads,
+    # finger links, brush block and workspace surfaces, point contact where a pair has no
+    # hydroelastic geometry (README, Modelling notes, Contact).
     plant_config: MultibodyPlantConfig = dataclasses.field(
         default_factory=lambda: MultibodyPlantConfig(
             time_step=0.004,

@@ -9,7 +9,13 @@ import cv2
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.geometry import Box, Role
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    Box,
+    ProximityProperties,
+    Role,
+)
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
@@ -34,6 +40,8 @@ from models.scrap.body import BuildPieceBody
 from models.scrap.hulls import ComputeConvexHullMesh
 from models.scrap.pieces import SamplePieceDesign
 from models.scrap.tube import BuildTube, TubeDesign
+from models.workspace import SURFACE_HYDROELASTIC_MARGIN, SURFACE_HYDROELASTIC_MODULUS
+from scrapsort.scenario import Scenario
 
 # Stator steel slabs need 35 mm or more.
 ALL_CLASSES_CONFIG = ScrapConfig(class_fractions={name: 1.0 for name in PieceClasses.ALL},
@@ -319,16 +327,21 @@ def test_contact_properties_reach_the_plant(tmp_path: pathlib.Path) -> None:
 
 
 def test_dropped_cu_piece_comes_to_rest(tmp_path: pathlib.Path) -> None:
+    # The station's contact model (Scenario().plant_config: hydroelastic with fallback, SAP,
+    # 4 ms) on a floor with the workspace surfaces' compliant hydroelastic properties. Point
+    # contact, which the station does not use, gives one point per convex part: a piece on
+    # three of them chatters at up to 2.5 rad/s and creeps (1.3 degrees in half a second on
+    # an Intel Xeon, 2026-12-17), by amounts that differ between CPUs.
     (piece,) = _Generate(tmp_path, ScrapConfig(class_fractions={"Cu": 1.0}), 1, 4)
     builder = DiagramBuilder()
-    config = MultibodyPlantConfig(
-        time_step=0.002, discrete_contact_approximation="sap", contact_model="point"
-    )
-    plant, _ = AddMultibodyPlant(config, builder)
-    ground_pose = RigidTransform([0.0, 0.0, -0.05])
+    plant, _ = AddMultibodyPlant(Scenario().plant_config, builder)
+    floor = ProximityProperties()
+    AddCompliantHydroelasticProperties(0.1, SURFACE_HYDROELASTIC_MODULUS, floor)
+    floor.AddProperty("hydroelastic", "margin", SURFACE_HYDROELASTIC_MARGIN)
+    AddContactMaterial(friction=CoulombFriction(0.5, 0.5), properties=floor)
     plant.RegisterCollisionGeometry(
-        plant.world_body(), ground_pose, Box(1.0, 1.0, 0.1), "ground", CoulombFriction(0.5, 0.5)
-    )
+        plant.world_body(), RigidTransform([0.0, 0.0, -0.05]), Box(1.0, 1.0, 0.1), "ground",
+        floor)
     (instance,) = Parser(plant).AddModels(str(piece.sdf_path))
     body = plant.GetBodyByName("body", instance)
     plant.Finalize()
@@ -343,11 +356,10 @@ def test_dropped_cu_piece_comes_to_rest(tmp_path: pathlib.Path) -> None:
     velocity = plant.EvalBodySpatialVelocityInWorld(plant_context, body)
     X_WB_settled = plant.EvalBodyPoseInWorld(plant_context, body)
     assert np.linalg.norm(velocity.translational()) < 0.01
+    assert np.linalg.norm(velocity.rotational()) < 0.1
     assert 0.0 < X_WB_settled.translation()[2] < piece.longest_dimension
-    # At rest: no net motion over the next half second. Its angular velocity at one instant
-    # is no measure: point contact gives one point per convex part, and a piece resting on
-    # three of them chatters at up to 2.5 rad/s (seen on an AMD EPYC, 2026-12-17) while its
-    # pose moves by a twentieth of a millimetre.
+    # At rest: no net motion over the next half second (measured on seeds 4-9: at most
+    # 0.014 mm and 0.15 degrees).
     simulator.AdvanceTo(1.5)
     X_WB = plant.EvalBodyPoseInWorld(plant_context, body)
     X_BsettledB = X_WB_settled.inverse() @ X_WB
