@@ -36,12 +36,7 @@ from planning.gn.rewards import GraspReward, RecordReward
 from planning.policies.heuristic import HeuristicPolicy
 from planning.policies.oracle import BRUSH_HALF_THICKNESS, FingersClearWalls
 from planning.policies.push_grasp import ChoosesPush, PushGraspPolicy
-from planning.policies.push_sampling import (
-    CONTACT_GAP,
-    PushFromContact,
-    PushInsideTray,
-    ShiftedInsideTray,
-)
+from planning.policies.push_sampling import CONTACT_GAP
 from planning.policy_system import PolicyRequest, PolicySystem
 from scrapsort.errors import UserInputError
 from scrapsort.scenario import MotionConfig, OracleConfig, PushGraspConfig, Scenario
@@ -494,37 +489,6 @@ def test_baseline_keeps_the_open_fingers_off_the_walls():
     both = policy(SceneObservation([near_wall, (300, 236, 333, 243, "CuAl")]),
                   np.random.default_rng(0))
     assert both.target_bin == "CuAl" and abs(np.sin(both.theta)) == pytest.approx(1.0, abs=0.01)
-
-
-def test_baseline_slides_a_push_along_a_wall_off_it_to_reach_a_pile_there():
-    # Two touching pieces along x, lying 2-3.5 cm from the +y wall (y = 0.225): neither is
-    # isolated, and a sweep along the wall from the pile's end would land the brush's centre
-    # nearer the wall than its 5 cm half width.
-    pile = [(300, 73, 333, 80, "Cu"), (300, 80, 333, 87, "CuAl")]
-    observation = SceneObservation(pile)
-    centers = [RectangleCenter(*piece[:4]) for piece in pile]
-    assert all(0.19 < center[1] < 0.21 for center in centers)
-    motion = MotionConfig()
-    end = np.array([centers[0][0] - 0.021, centers[0][1]])  # Just beyond the -x end.
-    along = PushFromContact(end, 0.0)
-    assert not PushInsideTray(along, WORKSPACE, motion)
-    slid = ShiftedInsideTray(along, WORKSPACE, motion)
-    assert PushInsideTray(slid, WORKSPACE, motion) and slid.theta == along.theta
-    # Slid towards the tray's inside, across the sweep only, by less than 4 cm: the brush's
-    # 10 cm face still meets the pile's end.
-    assert slid.x == pytest.approx(along.x) and -0.04 - 1e-9 <= slid.y - along.y < 0.0
-    # A push that lands inside the tray is left as it is; one that no slide brings inside
-    # (along the wall towards the -x wall, ending past it) is refused.
-    inside = PushFromContact(np.array([0.45, 0.0]), 0.0)
-    assert ShiftedInsideTray(inside, WORKSPACE, motion) == inside
-    assert ShiftedInsideTray(PushFromContact(np.array([0.27, 0.2]), np.pi), WORKSPACE,
-                             motion) is None
-    # The baseline's random pushes at this pile all land inside the tray.
-    policy = HeuristicPolicy(OracleConfig(), motion)
-    for seed in range(6):
-        push = policy(observation, np.random.default_rng(seed))
-        assert isinstance(push, PushAction)
-        assert PushInsideTray(push, WORKSPACE, motion)
 
 
 def test_no_policy_lands_the_brush_on_a_wall_for_a_piece_in_a_corner():

@@ -30,7 +30,6 @@ from planning.policies.push_sampling import (
     PushFromContact,
     PushInsideTray,
     PushTowardWorkspaceCenter,
-    ShiftedInsideTray,
 )
 from scrapsort.scenario import MotionConfig, OracleConfig
 
@@ -117,8 +116,7 @@ class HeuristicPolicy:
 
     def _RandomPush(self, pieces: list[SeenPiece], observation: Observation,
                     rng: np.random.Generator) -> PushAction | None:
-        """A push from a uniform boundary point in a uniform direction (slid sideways off
-        the walls where that brings it inside the tray, ShiftedInsideTray) that fits the tray;
+        """A push from a uniform boundary point in a uniform direction that fits the tray;
         else the first one drawn whose brush lands inside the tray (on a piece, in a dense
         pile), never on a wall; else a fitting push towards the tray's centre, or None."""
         boundary = np.vstack([BoundaryPoints(piece, observation.depth_image, observation.camera)
@@ -129,10 +127,6 @@ class HeuristicPolicy:
             for _ in range(RANDOM_PUSH_TRIES):
                 contact = boundary[int(rng.integers(len(boundary)))]
                 push = PushFromContact(contact, float(rng.uniform(0.0, 2 * np.pi)))
-                # Slid sideways off a wall, a sweep along it can still reach a piece there.
-                push = ShiftedInsideTray(push, observation.workspace, self._motion)
-                if push is None:
-                    continue
                 if PushFits(push, all_xy, observation.workspace, self._motion):
                     return push
                 if inside is None and PushInsideTray(push, observation.workspace, self._motion):

@@ -23,11 +23,6 @@ LANDING_WALL_MARGIN = BRUSH_HALF_WIDTH
 END_WALL_MARGIN = BRUSH_HALF_WIDTH + 0.01
 # Margin around the brush's footprint that must be free of pieces where it lands, m.
 LANDING_CLEARANCE = 0.005
-# A push whose brush would land too near a wall may slide sideways (across its sweep) by up
-# to this much, in LATERAL_SHIFT_STEP steps, so that the contact point stays at least 1 cm
-# inside the brush's 10 cm face, m.
-MAX_LATERAL_SHIFT = BRUSH_HALF_WIDTH - 0.01
-LATERAL_SHIFT_STEP = 0.005
 
 
 def BoundaryPoints(piece: SeenPiece, depth_image: np.ndarray,
@@ -64,29 +59,6 @@ def PushInsideTray(push: PushAction, workspace: WorkspaceBounds,
     run_up, end = _RunUpAndEnd(push, motion)
     return bool(workspace.Contains(run_up, margin=LANDING_WALL_MARGIN)[0]
                 and workspace.Contains(end, margin=END_WALL_MARGIN)[0])
-
-
-def ShiftedInsideTray(push: PushAction, workspace: WorkspaceBounds,
-                      motion: MotionConfig) -> PushAction | None:
-    """The push itself if its brush lands and ends inside the tray (PushInsideTray); else the
-    same sweep slid sideways by the least amount, up to MAX_LATERAL_SHIFT, that makes it do
-    so; None if none does.
-
-    A sweep along a wall from a piece lying by it would land the brush's centre nearer the
-    wall than its half width; slid towards the tray, the brush's face still meets the piece.
-    """
-    if PushInsideTray(push, workspace, motion):
-        return push
-    across = np.array([-np.sin(push.theta), np.cos(push.theta)])
-    steps = int(round(MAX_LATERAL_SHIFT / LATERAL_SHIFT_STEP))
-    for step in range(1, steps + 1):
-        for sign in (1.0, -1.0):
-            x, y = np.array([push.x, push.y]) + sign * step * LATERAL_SHIFT_STEP * across
-            shifted = PushAction(x=float(x), y=float(y), theta=push.theta,
-                                 confidence=push.confidence)
-            if PushInsideTray(shifted, workspace, motion):
-                return shifted
-    return None
 
 
 def PushFits(push: PushAction, all_xy: np.ndarray, workspace: WorkspaceBounds,
