@@ -21,6 +21,9 @@ CLUTTER_BINS = ((0, 1), (1, 2), (2, 4), (4, 1000))
 # high): the first is pads closed on nothing; the force they hold a piece with grows with the
 # opening below 30 mm (README, Modelling notes, 2F-85), so the thin grasps come next.
 WIDTH_AT_CLOSE_BINS_MM = (0.0, 0.5, 6.0, 12.0, 20.0, 1000.0)
+WIDTH_AT_CLOSE_LABELS = tuple(
+    f"{low:g}-{high:g} mm" if high < WIDTH_AT_CLOSE_BINS_MM[-1] else f">={low:g} mm"
+    for low, high in zip(WIDTH_AT_CLOSE_BINS_MM[:-1], WIDTH_AT_CLOSE_BINS_MM[1:], strict=True))
 SORTED = "sorted_correctly"
 
 
@@ -80,18 +83,11 @@ def _ClutterBin(record: dict) -> str:
                  if bounds[0] <= near < bounds[1]), "?")
 
 
-def _WidthLabels() -> list[str]:
-    """The WIDTH_AT_CLOSE_BINS_MM labels, in order."""
-    edges = WIDTH_AT_CLOSE_BINS_MM
-    return [f"{low:g}-{high:g} mm" if high < edges[-1] else f">={low:g} mm"
-            for low, high in zip(edges[:-1], edges[1:], strict=True)]
-
-
 def _WidthBin(record: dict) -> str:
     """The WIDTH_AT_CLOSE_BINS_MM label of a grasp record's pad opening at closing."""
     width = record.get("width_at_close")
     edges = WIDTH_AT_CLOSE_BINS_MM
-    for label, low, high in zip(_WidthLabels(), edges[:-1], edges[1:], strict=True):
+    for label, low, high in zip(WIDTH_AT_CLOSE_LABELS, edges[:-1], edges[1:], strict=True):
         if width is not None and low <= 1000.0 * width < high:
             return label
     return "?"
@@ -143,7 +139,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         by_class.setdefault(record["parameters"].get("target_bin", "?"), []).append(record)
     by_clutter = {label: _GraspStats([r for r in grasps if _ClutterBin(r) == label])
                   for label in map(_ClutterLabel, CLUTTER_BINS)}
-    width_labels = _WidthLabels() + ["?"]
+    width_labels = [*WIDTH_AT_CLOSE_LABELS, "?"]
     by_width = {label: [r for r in grasps if _WidthBin(r) == label] for label in width_labels}
     def CausesBy(key) -> dict[str, dict[str, int]]:
         table: dict[str, dict[str, int]] = {}

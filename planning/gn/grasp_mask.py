@@ -191,6 +191,20 @@ def WideGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
     return chord >= minimum_chord
 
 
+def _ClosingRegionAt(heightmap: Heightmap, theta: float, row: int, column: int,
+                     opening: float) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    """The heightmap window (r0, r1, c0, c1) around cell (row, column) that pads open by
+    ``opening`` across ``theta`` reach, clipped to the map, and the bool region they close
+    over within it (ClosingRegionKernel)."""
+    kernel = ClosingRegionKernel(theta, opening, heightmap.pixel_size) > 0
+    half = kernel.shape[0] // 2
+    size = heightmap.size
+    r0, r1 = max(row - half, 0), min(row + half + 1, size)
+    c0, c1 = max(column - half, 0), min(column + half + 1, size)
+    region = kernel[r0 - row + half:r1 - row + half, c0 - column + half:c1 - column + half]
+    return (r0, r1, c0, c1), region
+
+
 def FittedOpening(heightmap: Heightmap, theta: float, row: int, column: int, opening: float,
                   clearance: float) -> float:
     """The pads' opening for a grasp at cell (row, column) across ``theta``: wide enough to
@@ -200,12 +214,7 @@ def FittedOpening(heightmap: Heightmap, theta: float, row: int, column: int, ope
     Narrower fingers land nearer the piece, inside that region, instead of at its ends, where
     a neighbour may lie (the Sec. VI-D collisions: a finger on a piece of the pile).
     """
-    kernel = ClosingRegionKernel(theta, opening, heightmap.pixel_size) > 0
-    half = kernel.shape[0] // 2
-    size = heightmap.size
-    r0, r1 = max(row - half, 0), min(row + half + 1, size)
-    c0, c1 = max(column - half, 0), min(column + half + 1, size)
-    region = kernel[r0 - row + half:r1 - row + half, c0 - column + half:c1 - column + half]
+    (r0, r1, c0, c1), region = _ClosingRegionAt(heightmap, theta, row, column, opening)
     rows, columns = np.nonzero(region & (heightmap.instances[r0:r1, c0:c1] >= 0))
     if len(rows) == 0:
         return opening
@@ -223,12 +232,7 @@ def ClassClosedOver(heightmap: Heightmap, theta: float, row: int, column: int,
     The cell itself may be empty floor (the network can aim beside a piece); the pads still
     close over the piece beside it, and that piece's class names the bin.
     """
-    kernel = ClosingRegionKernel(theta, opening, heightmap.pixel_size) > 0
-    half = kernel.shape[0] // 2
-    size = heightmap.size
-    r0, r1 = max(row - half, 0), min(row + half + 1, size)
-    c0, c1 = max(column - half, 0), min(column + half + 1, size)
-    region = kernel[r0 - row + half:r1 - row + half, c0 - column + half:c1 - column + half]
+    (r0, r1, c0, c1), region = _ClosingRegionAt(heightmap, theta, row, column, opening)
     counts = heightmap.class_masks[:, r0:r1, c0:c1][:, region].sum(axis=1)
     if not counts.any():
         return None

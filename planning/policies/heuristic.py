@@ -71,16 +71,18 @@ class HeuristicPolicy:
         room at another direction, the nearest to across first (ALTERNATIVE_DIRECTIONS); or
         None."""
         clearances = NearestOtherDistances(pieces)
-        isolated = [index for index in np.argsort(-clearances, kind="stable")
-                    if clearances[index] >= self._oracle.isolation_clearance]
+        candidates = []  # (piece, the other pieces' points, across its principal axis).
+        for index in np.argsort(-clearances, kind="stable"):
+            if clearances[index] < self._oracle.isolation_clearance:
+                break
+            piece = pieces[index]
+            others = [other.xy for i, other in enumerate(pieces) if i != index]
+            major = LocalMajorAxisAngle(piece.xy, piece.centroid_xy, radius=np.inf)
+            candidates.append((piece, np.vstack(others) if others else np.zeros((0, 2)),
+                               float(np.arctan2(np.cos(major), -np.sin(major)))))  # + pi / 2.
         for turns in ((0,), ALTERNATIVE_DIRECTIONS):
-            for index in isolated:
-                piece = pieces[index]
-                others = [other.xy for i, other in enumerate(pieces) if i != index]
-                others_xy = np.vstack(others) if others else np.zeros((0, 2))
+            for piece, others_xy, across in candidates:
                 center = piece.centroid_xy
-                major = LocalMajorAxisAngle(piece.xy, center, radius=np.inf)
-                across = float(np.arctan2(np.cos(major), -np.sin(major)))  # major + pi / 2.
                 for turn in turns:
                     theta = float(np.arctan2(np.sin(across + turn * np.pi / 8),
                                              np.cos(across + turn * np.pi / 8)))
