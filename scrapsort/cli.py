@@ -207,7 +207,8 @@ def MakeParser() -> argparse.ArgumentParser:
     episode.add_argument("--seed", type=int, help="random seed of the episode (default: 0)")
     episode.add_argument("--pieces", type=int,
                          help="number of scrap pieces (default: the scenario's, 20)")
-    episode.add_argument("--policy", help="policy: oracle (default: the best available)")
+    episode.add_argument("--policy", help="policy: gn, heuristic, oracle or scripted (default: "
+                         "the scenario's; the default scenario's is gn)")
     episode.add_argument("--out", help="run folder (default: runs/episode_seed<N>)")
     episode.add_argument("--set", help="extra YAML overrides of scenario fields, e.g. "
                                        "'{episode: {max_actions: 10}}'")

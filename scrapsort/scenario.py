@@ -146,8 +146,8 @@ class MotionConfig:
     lift_duration: float = 0.6
     # Durations of the loaded segments of a grasp, s: the carry at travel height to above the
     # bin, and the lowering from there to the release height.
-    carry_duration: float = 1.2
-    lower_duration: float = 0.3
+    carry_duration: float = 2.4
+    lower_duration: float = 0.6
     # Height above the bin floor at which the gripper releases a piece, m.
     release_height: float = 0.16
     # Opening commanded before a grasp, m (the 2F-85 opens up to 0.085).
@@ -242,7 +242,7 @@ class EpisodeConfig:
     # push-grasp policy, Alg. 2, with ``gn_checkpoint``), "heuristic" (the paper's engineered
     # baseline: random pushes, grasps of isolated pieces only) or "scripted" (the actions of
     # ``script``, in order, for scenes built to cause one outcome).
-    policy: str = "oracle"
+    policy: str = "gn"
     # The actions of the "scripted" policy.
     script: list[ScriptedAction] = dataclasses.field(default_factory=list)
     # The Grasp Network checkpoint of the "gn" policy; empty: the shipped one

@@ -44,8 +44,9 @@ SCENES = {
     # The left pad comes down right on top of a piece lying across its path.
     "collision": {"pile": {"placements": [[0.45, 0.0, math.pi / 2]]},
                   "episode": {"script": [_Grasp(0.4925, 0.0, 0.0)]}},
-    # A copper piece carried to the CuAl bin (a misclassification).
-    "wrong_bin": {"episode": {"script": [_Grasp(0.45, 0.0, math.pi / 2, "CuAl")]}},
+    # A copper piece carried to the CuAl bin (a misclassification). Pinched 1 cm off its
+    # middle: closed right across the middle, the pads squeeze it out within 2 s of the lift.
+    "wrong_bin": {"episode": {"script": [_Grasp(0.44, 0.0, math.pi / 2, "CuAl")]}},
     # Two pieces side by side, squeezed together.
     "multi_pick": {"num_pieces": 2,
                    "pile": {"placements": [[0.45, -0.008, 0.0], [0.45, 0.008, 0.0]]},
@@ -63,18 +64,23 @@ SCENES = {
     # askew, in a light grip (25 N; the default's 150 N holds it): it holds through the lift,
     # swings about the pads and is flung out as the carry speeds up. Chaotic: at x = 0.4308,
     # pads at 1.35, 1.38 and 1.40 rad drop it and 1.42 and 1.45 rad hold it (2026-12-16, after
-    # the CuAl wraps); 1.38 is the middle of the drops.
+    # the CuAl wraps); 1.38 is the middle of the drops. In the quick carry and lowering of the
+    # defaults before 2026-12-17 (1.2 s and 0.3 s): in the default 2.4 s carry the pinch is
+    # squeezed out on the way whatever the grip (1.35 to 1.45 rad at 150 N all drop it).
     "dropped_in_transit": {
         "random_seed": 213,
         "gripper": {"grip_force": 25.0},
+        "motion": {"carry_duration": 1.2, "lower_duration": 0.3},
         "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
         "episode": {"script": [_Grasp(0.4308, 0.0, 1.38, "CuAl")]},
     },
     # Carried all the way to a Cu "bin" only 5 mm wide and flat: released over it, the piece
-    # lands beside it. In a light grip (25 N): the default's firm one drops it straight onto
-    # the 5 mm bin.
+    # lands beside it. In a light grip (25 N) and a quick carry and lowering (1.2 s and 0.3 s,
+    # the defaults before 2026-12-17's): the default's firm grip, or its slower carry, drops it
+    # straight onto the 5 mm bin.
     "lost_at_release": {
         "gripper": {"grip_force": 25.0},
+        "motion": {"carry_duration": 1.2, "lower_duration": 0.3},
         "bins": [{"piece_class": "Cu", "center": [0.05, 0.40], "inner_width": 0.005,
                   "wall_height": 0.0005},
                  {"piece_class": "CuAl", "center": [0.05, -0.40]}],

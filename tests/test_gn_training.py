@@ -26,8 +26,9 @@ from scrapsort.scenario import LoadScenario
 CLASSES = ("Cu", "CuAl")
 # One piece lying flat in the middle of the tray, its longest axis along world x.
 ONE_PIECE = "{num_pieces: 1, random_seed: 2, pile: {kind: placed, placements: [[0.45, 0, 0]]}}"
-# A schedule that learns the one-piece scene in a dozen grasps.
-GRASPS = 12
+# A schedule that learns the one-piece scene in 16 grasps (in 12, its 4 successes left the
+# best grasp 1 cm off the piece in one of two runs whose scenes differed by a carry's timing).
+GRASPS = 16
 KILLED_AFTER = 5
 SHORT = GraspTrainingConfig(epsilon_start=0.6, epsilon_decay_grasps=8.0, learning_rate=2e-3,
                             updates_per_grasp=6, checkpoint_every=KILLED_AFTER)

@@ -8,7 +8,7 @@ default: &default
   scrap:
     class_fractions: {Cu: 0.5, CuAl: 0.5}
   episode:
-    policy: oracle
+    policy: gn
 
 # A short episode for tests and quick looks: 4 pieces scattered over the tray.
 small:
