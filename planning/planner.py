@@ -214,7 +214,8 @@ class Planner(LeafSystem):
         state = self.GetPlannerState(context)
         output.set_value(PolicyRequest(state.action_index, state.last_grasp_failed,
                                        state.pushes_without_effect,
-                                       state.failed_grasps_on_scene))
+                                       state.failed_grasps_on_scene,
+                                       FailedGrasps(state.records)))
 
     # The state machine.
     def _Update(self, context, abstract_state) -> None:
@@ -448,6 +449,14 @@ class Planner(LeafSystem):
             last_grasp_failed=last_grasp_failed, pushes_without_effect=pushes_without_effect,
             failed_grasps_on_scene=failed_grasps, records=state.records + (record,),
         )
+
+
+def FailedGrasps(records: tuple[ActionRecord, ...]) -> tuple[tuple[int, float, float, float], ...]:
+    """(action index, x, y, theta) of each grasp among ``records`` that sorted nothing."""
+    return tuple((record.index, record.parameters["x"], record.parameters["y"],
+                  record.parameters["theta"]) for record in records
+                 if record.action_type == "grasp"
+                 and record.outcome != Outcome.SORTED_CORRECTLY.value)
 
 
 def _SettleAfter(plan: MotionPlan, time: float) -> dict:

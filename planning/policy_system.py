@@ -21,6 +21,8 @@ class PolicyRequest:
     pushes_without_effect: int = 0
     # (x, y, theta) of the grasps that failed since an action last moved a piece.
     failed_grasps_on_scene: tuple[tuple[float, float, float], ...] = ()
+    # (action index, x, y, theta) of every grasp of the episode that failed.
+    failed_grasps: tuple[tuple[int, float, float, float], ...] = ()
 
 
 class PolicySystem(LeafSystem):
@@ -76,6 +78,7 @@ class PolicySystem(LeafSystem):
             last_grasp_failed=request.last_grasp_failed,
             pushes_without_effect=request.pushes_without_effect,
             failed_grasps_on_scene=request.failed_grasps_on_scene,
+            failed_grasps=request.failed_grasps,
             rgb_image=rgb_image,
         )
         rng = np.random.default_rng([self._random_seed, 3, request.action_index])

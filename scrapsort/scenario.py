@@ -200,6 +200,11 @@ class PushGraspConfig:
     # not taken until an action moves a piece.
     failed_grasp_exclusion_radius: float = 0.01
     failed_grasp_exclusion_angle: float = 0.2
+    # A preference, whatever moved since: grasps within ``recent_failure_radius`` (m, any
+    # direction) of a grasp that failed in the last ``avoid_recent_failures`` actions are taken
+    # only when no other grasp is allowed. 0: none.
+    avoid_recent_failures: int = 0
+    recent_failure_radius: float = 0.03
     # Take only grasps whose pads close over one detected piece (grasp_mask.SinglePieceMask):
     # a multi-pick of mixed classes sorts one of them wrongly. With none left, push.
     single_piece_grasps: bool = True
@@ -459,8 +464,11 @@ def ValidateScenario(scenario: Scenario) -> None:
         raise UserInputError("episode.push_grasp.push_candidates must be at least 1")
     if not scenario.episode.push_grasp.fitted_opening_clearance > 0.0:
         raise UserInputError("episode.push_grasp.fitted_opening_clearance must be positive")
+    if scenario.episode.push_grasp.avoid_recent_failures < 0:
+        raise UserInputError("episode.push_grasp.avoid_recent_failures must be 0 (none) or "
+                             "positive")
     for name in ("failed_grasp_exclusion_radius", "failed_grasp_exclusion_angle",
-                 "minimum_grip_chord"):
+                 "minimum_grip_chord", "recent_failure_radius"):
         if not getattr(scenario.episode.push_grasp, name) >= 0.0:
             raise UserInputError(f"episode.push_grasp.{name} must be 0 (none) or positive")
     if scenario.episode.max_actions < 1:

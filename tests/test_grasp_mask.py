@@ -98,6 +98,39 @@ def test_alg2_avoids_the_walls_and_a_grasp_that_failed_on_this_scene():
     assert near_wall.target_bin == "CuAl"
 
 
+def test_alg2_prefers_grasps_away_from_recent_failures_whatever_moved_since():
+    cu, cual = RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])
+
+    class TwoPeaks(StubNetwork):
+        """Best at the Cu piece (0.95), second at the CuAl piece (0.9)."""
+
+        def Predict(self, heightmap):
+            prediction = super().Predict(heightmap)
+            row, column = (int(v) for v in np.round(heightmap.WorldToPixels(cual)[0]))
+            prediction.scores[0, row, column] = 0.9
+            return prediction
+
+    # Action 5; a grasp at the Cu piece failed at action 3 and moved pieces (so it is not on
+    # this scene's list), another far from both pieces failed at action 4.
+    observation = dataclasses.replace(
+        SceneObservation([CU_PIECE, CUAL_PIECE], last_grasp_failed=True), action_index=5,
+        failed_grasps=((3, cu[0] + 0.01, cu[1], 0.0), (4, 0.6, 0.15, 0.0)))
+
+    def Bin(**config):
+        policy = PushGraspPolicy(TwoPeaks(0.95, cu, theta=np.pi / 2),
+                                 PushGraspConfig(**config), MotionConfig())
+        grasp = policy(observation, np.random.default_rng(0))
+        assert isinstance(grasp, GraspAction)
+        return grasp.target_bin
+
+    assert Bin() == "Cu"  # Off by default: the network's best.
+    assert Bin(avoid_recent_failures=2) == "CuAl"  # 1 cm from the failure, any direction.
+    assert Bin(avoid_recent_failures=1) == "Cu"  # Only action 4's failure counts.
+    assert Bin(avoid_recent_failures=2, recent_failure_radius=0.005) == "Cu"  # Beyond 5 mm.
+    # Every allowed grasp is near a failure: the best of them after all, not a push.
+    assert Bin(avoid_recent_failures=2, recent_failure_radius=1.0) == "Cu"
+
+
 def test_single_piece_mask_refuses_closing_over_two_pieces_or_none():
     # Two 40 x 9 mm pieces side by side, 4 mm apart, and the CuAl piece well away.
     pair = [CU_PIECE, (300, 246, 333, 253, "Cu")]

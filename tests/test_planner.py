@@ -8,10 +8,10 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.analysis import Simulator
 
-from planning.actions import GraspAction
+from planning.actions import ActionRecord, GraspAction
 from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.motion import TopDownGripperPose
-from planning.planner import ARM_STUCK_ERROR, Mode, Planner
+from planning.planner import ARM_STUCK_ERROR, FailedGrasps, Mode, Planner
 from planning.primitives import PlanGrasp, PrimitiveGeometry
 from scrapsort.scenario import EpisodeConfig, MotionConfig
 
@@ -117,3 +117,19 @@ def test_a_grasp_with_its_own_opening_narrows_the_pads_on_the_way_and_opens_them
         release_start, _ = plan.phases["release"]
         assert plan.OpeningAt(release_start) == full
     assert Plan(0.03).end_time < Plan(None).end_time
+
+
+def test_the_policy_is_told_every_grasp_that_sorted_nothing():
+    def Record(index, action_type, outcome):
+        return ActionRecord(index=index, start_time=0.0, end_time=1.0, action_type=action_type,
+                            parameters={"x": [0.4, 0.41, 0.42, 0.43][index], "y": 0.0,
+                                        "theta": 0.5},
+                            confidence=1.0, outcome=outcome, failure_cause=None,
+                            peak_finger_contact_force=0.0, width_at_close=None,
+                            width_after_lift=None, pieces_moved=[], pieces_into_bins={},
+                            pieces_out_of_workspace=[])
+
+    records = (Record(0, "grasp", "missed"), Record(1, "grasp", "sorted_correctly"),
+               Record(2, "push", "no_effect"), Record(3, "grasp", "wrong_bin"))
+    assert FailedGrasps(records) == ((0, 0.4, 0.0, 0.5), (3, 0.43, 0.0, 0.5))
+    assert FailedGrasps(()) == ()

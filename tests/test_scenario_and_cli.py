@@ -14,6 +14,7 @@ def test_named_scenarios_load_and_overrides_apply():
     default = LoadScenario(name_or_file="default")
     assert default.num_pieces == 20
     assert {b.piece_class for b in default.bins} == {"Cu", "CuAl"}
+    assert default.episode.policy == "gn"  # The learned push-grasp policy runs by default.
     small = LoadScenario(name_or_file="small", overrides="{num_pieces: 3, random_seed: 7}")
     assert small.num_pieces == 3
     assert small.random_seed == 7
@@ -41,6 +42,8 @@ def test_scenario_file_with_every_section(tmp_path):
         ("num_pieces: 100000\n", "num_pieces"),
         ("pile: {kind: tower}\n", "pile.kind"),
         ("scrap: {class_fractions: {Cu: 0.5, brass: 0.5}}\n", "brass"),
+        ("episode: {push_grasp: {avoid_recent_failures: -1}}\n", "avoid_recent_failures"),
+        ("episode: {push_grasp: {recent_failure_radius: -0.01}}\n", "recent_failure_radius"),
     ],
 )
 def test_bad_scenarios_raise_one_clear_error(tmp_path, text, fragment):

@@ -39,6 +39,7 @@ class Observation:
         rgb_image: The colour image (height x width x 3, uint8), if the policy is given one.
         failed_grasps_on_scene: (x, y, theta) of the grasps that failed since an action last
             moved a piece: on this unchanged scene they would fail again.
+        failed_grasps: (action index, x, y, theta) of every grasp of the episode that failed.
     """
 
     detections: list[Detection]
@@ -50,6 +51,7 @@ class Observation:
     rgb_image: np.ndarray | None = None
     pushes_without_effect: int = 0
     failed_grasps_on_scene: tuple[tuple[float, float, float], ...] = ()
+    failed_grasps: tuple[tuple[int, float, float, float], ...] = ()
 
 
 class Policy(Protocol):

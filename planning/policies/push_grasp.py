@@ -120,8 +120,10 @@ class PushGraspPolicy:
                   observation: Observation) -> GraspPrediction | None:
         """The network's best grasp that clears the walls, has not failed on this scene,
         (with ``single_piece_grasps``) closes over exactly one piece and (with
-        ``clear_finger_landing``) lands its fingers on free floor; of those, the ones whose
-        pads close where the piece is at least ``minimum_grip_chord`` across, if any."""
+        ``clear_finger_landing``) lands its fingers on free floor; of those, the ones away from
+        the grasps that failed in the last ``avoid_recent_failures`` actions, if any, and of
+        those the ones whose pads close where the piece is at least ``minimum_grip_chord``
+        across, if any."""
         angles = RotationAngles(self._network.config)
         allowed = WallClearMask(heightmap, angles, observation.workspace,
                                 self._motion.pregrasp_opening)
@@ -132,6 +134,14 @@ class PushGraspPolicy:
             allowed &= SinglePieceMask(heightmap, angles, self._motion.pregrasp_opening)
         if self._config.clear_finger_landing:
             allowed &= FingerLandingMask(heightmap, angles, self._motion.pregrasp_opening)
+        if self._config.avoid_recent_failures > 0:
+            since = observation.action_index - self._config.avoid_recent_failures
+            recent = tuple((x, y, theta) for index, x, y, theta in observation.failed_grasps
+                           if index >= since)
+            away = allowed & ExclusionMask(heightmap, angles, recent,
+                                           self._config.recent_failure_radius, np.pi / 2)
+            if away.any():
+                allowed = away  # A preference: with nothing else, the failed place again.
         if self._config.minimum_grip_chord > 0.0:
             wide = allowed & WideGripMask(heightmap, angles, self._motion.pregrasp_opening,
                                           self._config.minimum_grip_chord)
