@@ -63,19 +63,21 @@ def test_exclusion_mask_covers_a_failed_grasp_and_its_neighbours_only():
     assert allowed.sum() == allowed.size - 2 * (~allowed[0]).sum()
 
 
+class TwoPeaks(StubNetwork):
+    """Best where the stub puts its grasp (its confidence), second at the CuAl piece (0.9)."""
+
+    def Predict(self, heightmap):
+        prediction = super().Predict(heightmap)
+        cual = RectangleCenter(*CUAL_PIECE[:4])
+        row, column = (int(v) for v in np.round(heightmap.WorldToPixels(cual)[0]))
+        prediction.scores[0, row, column] = 0.9
+        return prediction
+
+
 def test_alg2_avoids_the_walls_and_a_grasp_that_failed_on_this_scene():
     observation = SceneObservation([CU_PIECE, CUAL_PIECE])
     rng = np.random.default_rng(0)
     cu, cual = RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])
-
-    class TwoPeaks(StubNetwork):
-        """Best at the Cu piece (0.95), second at the CuAl piece (0.9)."""
-
-        def Predict(self, heightmap):
-            prediction = super().Predict(heightmap)
-            row, column = (int(v) for v in np.round(heightmap.WorldToPixels(cual)[0]))
-            prediction.scores[0, row, column] = 0.9
-            return prediction
 
     policy = PushGraspPolicy(TwoPeaks(0.95, cu, theta=np.pi / 2), PushGraspConfig(),
                              MotionConfig())
@@ -99,16 +101,7 @@ def test_alg2_avoids_the_walls_and_a_grasp_that_failed_on_this_scene():
 
 
 def test_alg2_prefers_grasps_away_from_recent_failures_whatever_moved_since():
-    cu, cual = RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])
-
-    class TwoPeaks(StubNetwork):
-        """Best at the Cu piece (0.95), second at the CuAl piece (0.9)."""
-
-        def Predict(self, heightmap):
-            prediction = super().Predict(heightmap)
-            row, column = (int(v) for v in np.round(heightmap.WorldToPixels(cual)[0]))
-            prediction.scores[0, row, column] = 0.9
-            return prediction
+    cu = RectangleCenter(*CU_PIECE[:4])
 
     # Action 5; a grasp at the Cu piece failed at action 3 and moved pieces (so it is not on
     # this scene's list), another far from both pieces failed at action 4.
