@@ -69,7 +69,6 @@ def RenderSettledScene(
     plant_config.time_step = scenario.dataset.time_step
     plant_config.contact_surface_representation = (
         scenario.dataset.contact_surface_representation)
-    plant_config.sap_near_rigid_threshold = scenario.dataset.sap_near_rigid_threshold
     plant, scene_graph, parser, layout = AddWorkspacePlant(builder, scenario, plant_config)
     bodies = {}
     for piece, X_WPiece in zip(pieces, X_WPieces, strict=True):

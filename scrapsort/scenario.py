@@ -320,12 +320,6 @@ class Scenario:
             # Polygons: a third of the contact constraints of triangles, and twice the speed of
             # a resting pile (README, Real-time factor).
             contact_surface_representation="polygon",
-            # SAP's near-rigid regime (beta, Castro et al. 2022) caps the stiffness of a
-            # contact by the mass of the bodies it touches, and a 5-30 g piece between stiff
-            # pads is in it: at Drake's 1.0 the pads closed to 6.8 mm on a crushed tube that
-            # they stop at 13.3 mm with 0.01 or 0 (no cap), and it turned out of them
-            # (README, Modelling notes, Contact).
-            sap_near_rigid_threshold=0.01,
         )
     )
     tray: TrayConfig = dataclasses.field(default_factory=TrayConfig)

@@ -75,9 +75,6 @@ class DatasetConfig:
     # detector's dataset regenerates exactly. 0 corners: every corner of each hull.
     contact_surface_representation: str = "triangle"
     max_hull_vertices: int = 0
-    # SAP's near-rigid threshold of the imaging plant: Drake's 1.0, which every dataset was
-    # made with, though the episode's plant went stiffer (plant_config, 2026-12-17).
-    sap_near_rigid_threshold: float = 1.0
     # Fraction of the images (the last ones) that form the test split.
     test_fraction: float = 40.0 / 140.0
     # Pieces per image, [min, max] (integers, inclusive).
@@ -116,9 +113,6 @@ def ValidateDatasetConfig(config: DatasetConfig) -> None:
         raise ValueError(f"dataset.images must be a positive integer, got {config.images!r}")
     if not config.time_step > 0:
         raise ValueError(f"dataset.time_step must be positive, got {config.time_step!r}")
-    if not config.sap_near_rigid_threshold >= 0:
-        raise ValueError("dataset.sap_near_rigid_threshold must be non-negative, "
-                         f"got {config.sap_near_rigid_threshold!r}")
     if config.contact_surface_representation not in ("triangle", "polygon"):
         raise ValueError(f"dataset.contact_surface_representation must be triangle or polygon, "
                          f"got {config.contact_surface_representation!r}")

@@ -99,7 +99,6 @@ def _Fingerprint(scenario: Scenario, images: int, seed: int) -> str:
     fields["plant_config"]["time_step"] = dataset.pop("time_step")
     fields["plant_config"]["contact_surface_representation"] = dataset.pop(
         "contact_surface_representation")
-    fields["plant_config"]["sap_near_rigid_threshold"] = dataset.pop("sap_near_rigid_threshold")
     fields["scrap"]["max_hull_vertices"] = dataset.pop("max_hull_vertices")
     if fields["scrap"]["max_hull_vertices"] == 0:
         del fields["scrap"]["max_hull_vertices"]
