@@ -314,7 +314,11 @@ class Scenario:
     # hydroelastic geometry (README, Modelling notes, Contact).
     plant_config: MultibodyPlantConfig = dataclasses.field(
         default_factory=lambda: MultibodyPlantConfig(
-            time_step=0.004,
+            # 2 ms (4 ms before 2026-12-17): SAP softens a contact stiffer than a light piece
+            # can follow in one step (its near-rigid regime) to about 4 pi^2 m / dt^2, so the
+            # pads sank 2-3 mm into a pinched 10 g piece at 4 ms and squeezed it out (README,
+            # Modelling notes, Contact).
+            time_step=0.002,
             discrete_contact_approximation="sap",
             contact_model="hydroelastic_with_fallback",
             # Polygons: a third of the contact constraints of triangles, and twice the speed of

@@ -31,9 +31,21 @@ def _Grasp(x, y, theta, target_bin="Cu"):
     return {"type": "grasp", "x": x, "y": y, "theta": theta, "target_bin": target_bin}
 
 
+# A copper piece with an aluminium fin (scrap seed 213) pinched near one end across 19 mm,
+# the pads askew, in the quick carry and lowering of the defaults before 2026-12-17 (1.2 s and
+# 0.3 s): in a light grip (25 N) it swings in the pads and leaves them as they open over the
+# bin, out of the workspace; the default 150 N holds it. (At the 4 ms step before 2026-12-17
+# the light grip dropped it in the carry.)
+LIGHT_GRIP_PINCH = {
+    "random_seed": 213,
+    "motion": {"carry_duration": 1.2, "lower_duration": 0.3},
+    "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
+    "episode": {"script": [_Grasp(0.4308, 0.0, 1.38, "CuAl")]},
+}
+
 # The bent tube that stays wedged on a pad after the release (see "stuck_to_gripper").
 STUCK_SCENE = {
-    "random_seed": 23,
+    "random_seed": 30,
     "scrap": {"longest_dimension_range": [0.04, 0.06]},
     "episode": {"script": [_Grasp(0.452, 0.0, 1.5015)]},
 }
@@ -47,9 +59,12 @@ SCENES = {
     # A copper piece carried to the CuAl bin (a misclassification). Pinched 1 cm off its
     # middle: closed right across the middle, the pads squeeze it out within 2 s of the lift.
     "wrong_bin": {"episode": {"script": [_Grasp(0.44, 0.0, math.pi / 2, "CuAl")]}},
-    # Two pieces side by side, squeezed together.
+    # Two pieces side by side, squeezed together. At the 2 ms step (2026-12-17, scenario
+    # plant_config) 6 and 7 mm either side of the grasp lift both; at 6.5, 8 (the scene at
+    # 4 ms) and 9 mm both are squeezed out on the way, at 7.5 mm one is lifted, and at 10 mm
+    # the pads push both aside.
     "multi_pick": {"num_pieces": 2,
-                   "pile": {"placements": [[0.45, -0.008, 0.0], [0.45, 0.008, 0.0]]},
+                   "pile": {"placements": [[0.45, -0.007, 0.0], [0.45, 0.007, 0.0]]},
                    "episode": {"script": [_Grasp(0.45, 0.0, math.pi / 2)]}},
     # A grasp far beyond the UR5's 0.85 m reach.
     "unreachable": {"episode": {"script": [_Grasp(1.3, 0.0, 0.0)]}},
@@ -60,19 +75,18 @@ SCENES = {
         "motion": {"push_length": 0.12, "push_brush_clearance": 0.0},
         "episode": {"script": [{"type": "push", "x": 0.45, "y": 0.18, "theta": math.pi / 2}]},
     },
-    # A copper piece with an aluminium fin (scrap seed 213) pinched near one end, the pads
-    # askew, in a light grip (25 N; the default's 150 N holds it): it holds through the lift,
-    # swings about the pads and is flung out as the carry speeds up. Chaotic: at x = 0.4308,
-    # pads at 1.35, 1.38 and 1.40 rad drop it and 1.42 and 1.45 rad hold it (2026-12-16, after
-    # the CuAl wraps); 1.38 is the middle of the drops. In the quick carry and lowering of the
-    # defaults before 2026-12-17 (1.2 s and 0.3 s): in the default 2.4 s carry the pinch is
-    # squeezed out on the way whatever the grip (1.35 to 1.45 rad at 150 N all drop it).
+    # A copper piece with an aluminium fin (scrap seed 208) pinched near one end across a thin
+    # section, the pads askew: the pads close to 4 mm, where the finger servo presses with
+    # about 20 N whatever the set grip (2F-85, README Modelling notes); it holds through the
+    # lift, swings about the pads and is flung out in the carry. Chaotic: at the 2 ms step
+    # (2026-12-17, scenario plant_config) and a 20 N grip in the quick carry (1.2 s), x = 0.420
+    # and 0.422 at 1.40 rad and 0.422 at 1.38 drop it, 0.424 at 1.40 and 0.422 at 1.42 hold
+    # it; at 25 N here it drops, at 150 N it lands in the bin after slipping 21 cm.
     "dropped_in_transit": {
-        "random_seed": 213,
+        "random_seed": 208,
         "gripper": {"grip_force": 25.0},
-        "motion": {"carry_duration": 1.2, "lower_duration": 0.3},
         "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
-        "episode": {"script": [_Grasp(0.4308, 0.0, 1.38, "CuAl")]},
+        "episode": {"script": [_Grasp(0.422, 0.0, 1.40, "CuAl")]},
     },
     # Carried all the way to a Cu "bin" only 5 mm wide and flat: released over it, the piece
     # lands beside it. In a light grip (25 N) and a quick carry and lowering (1.2 s and 0.3 s,
@@ -86,9 +100,11 @@ SCENES = {
                  {"piece_class": "CuAl", "center": [0.05, -0.40]}],
         "episode": {"script": [_Grasp(0.45, 0.0, math.pi / 2)]},
     },
-    # A bent copper tube (scrap seed 23) grasped across its middle stays on a pad when the pads
+    # A bent copper tube (scrap seed 30) grasped across its middle stays on a pad when the pads
     # open over the bin: the pad is wedged between the tube's two end segments. Found by trying
-    # seeds 16-23 at three grasp points each; x = 0.452 and 0.456 both stick. Without release
+    # seeds 16-36 at x = 0.448, 0.452 and 0.456 at the 2 ms step (2026-12-17, scenario
+    # plant_config): seeds 30, 33 and 35 stick at all three, 8 more at one or two (seed 23, the
+    # scene at 4 ms, sticks at 0.452 but then falls out of the workspace). Without release
     # retries (motion.release_retries) it stays stuck through the grasp; the clear between
     # actions (motion.clear_attempts) then takes it back over its bin.
     "stuck_to_gripper": STUCK_SCENE | {"motion": {"release_retries": 0}},
@@ -167,11 +183,13 @@ def test_grasps_by_the_wall_are_judged_by_what_the_fingers_met(x, theta, cause, 
         assert record["tracking_error"] < 0.03
 
 
-def test_the_default_grip_holds_the_pinch_that_a_light_grip_drops(tmp_path):
-    """The "dropped_in_transit" scene with the default grip force (150 N): sorted."""
-    scene = _Merged(SCENES["dropped_in_transit"])
-    del scene["gripper"]
-    (record,) = _Records(scene, tmp_path)
+def test_the_default_grip_sorts_the_pinch_that_a_light_grip_loses(tmp_path):
+    """LIGHT_GRIP_PINCH at 25 N: lost; at the default grip force (150 N): sorted."""
+    (light,) = _Records(_Merged(LIGHT_GRIP_PINCH | {"gripper": {"grip_force": 25.0}}),
+                        tmp_path / "light")
+    assert light["outcome"] != Outcome.SORTED_CORRECTLY.value
+    assert light["pieces_into_bins"] == {}
+    (record,) = _Records(_Merged(LIGHT_GRIP_PINCH), tmp_path / "default")
     assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
     assert record["pieces_into_bins"] == {"scrap_000": "CuAl"}
     assert record["finger_force_at_lift"] > 25.0  # More than the light grip could give.

@@ -328,10 +328,11 @@ def test_contact_properties_reach_the_plant(tmp_path: pathlib.Path) -> None:
 
 def test_dropped_cu_piece_comes_to_rest(tmp_path: pathlib.Path) -> None:
     # The station's contact model (Scenario().plant_config: hydroelastic with fallback, SAP,
-    # 4 ms) on a floor with the workspace surfaces' compliant hydroelastic properties. Point
-    # contact, which the station does not use, gives one point per convex part: a piece on
-    # three of them chatters at up to 2.5 rad/s and creeps (1.3 degrees in half a second on
-    # an Intel Xeon, 2026-12-17), by amounts that differ between CPUs.
+    # 2 ms; 4 ms before 2026-12-17) on a floor with the workspace surfaces' compliant
+    # hydroelastic properties. Point contact, which the station does not use, gives one point
+    # per convex part: a piece on three of them chatters at up to 2.5 rad/s and creeps (1.3
+    # degrees in half a second on an Intel Xeon, 2026-12-17), by amounts that differ between
+    # CPUs.
     (piece,) = _Generate(tmp_path, ScrapConfig(class_fractions={"Cu": 1.0}), 1, 4)
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(Scenario().plant_config, builder)
