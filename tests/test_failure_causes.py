@@ -34,8 +34,8 @@ def _Grasp(x, y, theta, target_bin="Cu"):
 # A copper piece with an aluminium fin (scrap seed 213) pinched near one end across 19 mm,
 # the pads askew, in the quick carry and lowering of the defaults before 2026-12-17 (1.2 s and
 # 0.3 s): in a light grip (25 N) it is carried still (1 mm of slip) and leaves the pads as
-# they open over the bin, landing out of the workspace; the default 150 N (about 90 N at this
-# width, README Modelling notes, 2F-85) puts it in the bin. (At the 4 ms step before
+# they open over the bin, landing out of the workspace; the default 150 N (at most k_p w / 4,
+# 94 N, at this width: README Modelling notes, 2F-85) puts it in the bin. (At the 4 ms step before
 # 2026-12-17 the light grip dropped it in the carry.)
 LIGHT_GRIP_PINCH = {
     "random_seed": 213,
