@@ -34,7 +34,12 @@ from planning.gn.network import (
 )
 from planning.gn.rewards import GraspReward, RecordReward
 from planning.policies.heuristic import HeuristicPolicy
-from planning.policies.oracle import BRUSH_HALF_THICKNESS, FingersClearWalls
+from planning.policies.oracle import (
+    BRUSH_HALF_THICKNESS,
+    FingersClearWalls,
+    FitSweepInsideTray,
+    OraclePolicy,
+)
 from planning.policies.push_grasp import ChoosesPush, PushGraspPolicy
 from planning.policies.push_sampling import CONTACT_GAP
 from planning.policy_system import PolicyRequest, PolicySystem
@@ -491,10 +496,21 @@ def test_baseline_keeps_the_open_fingers_off_the_walls():
     assert both.target_bin == "CuAl" and abs(np.sin(both.theta)) == pytest.approx(1.0, abs=0.01)
 
 
+def _SweepClearsTheWalls(push: PushAction) -> bool:
+    """Whether the brush block stays clear of the walls from landing to the sweep's end."""
+    motion = MotionConfig()
+    direction = np.array([np.cos(push.theta), np.sin(push.theta)])
+    start = np.array([push.x, push.y])
+    shift = FitSweepInsideTray(start - motion.push_run_up * direction,
+                               start + motion.push_length * direction, push.theta, WORKSPACE)
+    return shift is not None and not shift.any()
+
+
 def test_no_policy_lands_the_brush_on_a_wall_for_a_piece_in_a_corner():
     # A 12 x 9 mm piece 1.5 cm from two walls: the open fingers cannot get beside it, and no
-    # sweep can get behind it (the brush block is 10 cm wide). Both policies do nothing rather
-    # than land the brush on a wall, which knocks it out of the pads.
+    # sweep can get behind it (the brush block is 10 cm wide). The learned policy does nothing
+    # rather than land the brush on a wall, which knocks it out of the pads; the baseline
+    # falls back on the oracle's push, which keeps the brush block clear of the walls.
     corner = (143, 65, 153, 72, "Cu")
     center = RectangleCenter(*corner[:4])
     assert WORKSPACE.Contains(center, margin=0.014)[0]
@@ -505,7 +521,8 @@ def test_no_policy_lands_the_brush_on_a_wall_for_a_piece_in_a_corner():
     baseline = HeuristicPolicy(OracleConfig(), MotionConfig())
     for seed in range(3):
         assert learned(observation, np.random.default_rng(seed)) is None
-        assert baseline(observation, np.random.default_rng(seed)) is None
+        push = baseline(observation, np.random.default_rng(seed))
+        assert isinstance(push, PushAction) and _SweepClearsTheWalls(push)
     # With another piece in the open, each still acts on that one.
     middle = (300, 236, 333, 243, "Cu")
     both = SceneObservation([corner, middle])
@@ -514,6 +531,23 @@ def test_no_policy_lands_the_brush_on_a_wall_for_a_piece_in_a_corner():
                            MotionConfig())(both, np.random.default_rng(0))
     assert isinstance(push, PushAction)
     assert WORKSPACE.Contains(np.array([push.x, push.y]), margin=0.05)[0]
+
+
+def test_baseline_pushes_a_cluster_off_a_wall_where_no_random_push_fits():
+    # Four touching pieces against the +y wall (the first 5 mm from it), as random pushes
+    # leave them (the Sec. VI-D baseline at 0b2b31c stopped so after 16 and 11 actions): no
+    # random push fits (the brush cannot land behind them), so the baseline pushes as the
+    # oracle does, the brush block clear of the walls, away from the wall.
+    cluster = [(280, 60, 313, 67, "Cu"), (290, 67, 323, 74, "CuAl"), (300, 74, 333, 81, "Cu"),
+               (285, 81, 318, 88, "CuAl")]
+    observation = SceneObservation(cluster)
+    baseline = HeuristicPolicy(OracleConfig(), MotionConfig())
+    oracle = OraclePolicy(OracleConfig(), MotionConfig())
+    for seed in range(3):
+        push = baseline(observation, np.random.default_rng(seed))
+        assert push == oracle(observation, np.random.default_rng(seed))
+        assert isinstance(push, PushAction) and _SweepClearsTheWalls(push)
+        assert np.sin(push.theta) < -0.5  # Away from the +y wall.
 
 
 # The policy system's optional colour image ----------------------------------------------------

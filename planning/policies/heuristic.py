@@ -5,7 +5,10 @@ OracleConfig.isolation_clearance) and the open pads have room around it, closing
 piece's principal axis at its centroid, or, when no isolated piece has room that way, at
 another direction (ALTERNATIVE_DIRECTIONS: a piece along a wall is grasped along its length);
 otherwise it pushes at random, from a uniformly chosen point on the pieces' boundaries in a
-uniformly random direction, trying again until the push fits in the tray.
+uniformly random direction, trying again until the push fits in the tray. Random pushes herd
+the pieces against the walls, where none fits (the brush cannot get behind them); then it
+pushes as the oracle does (``OraclePolicy.ClusterPush``: shifted clear of the wall, or landing
+on the pieces), rather than stop with pieces in the tray.
 """
 
 import numpy as np
@@ -16,6 +19,7 @@ from planning.policies.oracle import (
     FINGER_OUTER_BEYOND_PAD,
     PAD_HALF_LENGTH,
     FingersClearWalls,
+    OraclePolicy,
 )
 from planning.policies.piece_geometry import (
     LocalMajorAxisAngle,
@@ -52,6 +56,8 @@ class HeuristicPolicy:
     def __init__(self, oracle: OracleConfig, motion: MotionConfig):
         self._oracle = oracle
         self._motion = motion
+        # The last resort when no random push fits (module docstring).
+        self._cluster_pusher = OraclePolicy(oracle, motion)
 
     def __call__(self, observation: Observation, rng: np.random.Generator) -> Action | None:
         pieces = SeePiecesInWorkspace(observation.detections, observation.depth_image,
@@ -120,7 +126,8 @@ class HeuristicPolicy:
                     rng: np.random.Generator) -> PushAction | None:
         """A push from a uniform boundary point in a uniform direction that fits the tray;
         else the first one drawn whose brush lands inside the tray (on a piece, in a dense
-        pile), never on a wall; else a fitting push towards the tray's centre, or None."""
+        pile), never on a wall; else a fitting push towards the tray's centre; else the
+        oracle's push through a cluster, or None."""
         boundary = np.vstack([BoundaryPoints(piece, observation.depth_image, observation.camera)
                               for piece in pieces])
         all_xy = np.vstack([piece.xy for piece in pieces])
@@ -135,5 +142,9 @@ class HeuristicPolicy:
                     inside = push
         if inside is not None:
             return inside
-        return PushTowardWorkspaceCenter(pieces, observation.depth_image, observation.camera,
-                                         observation.workspace, self._motion, rng)
+        toward_center = PushTowardWorkspaceCenter(pieces, observation.depth_image,
+                                                  observation.camera, observation.workspace,
+                                                  self._motion, rng)
+        if toward_center is not None:
+            return toward_center
+        return self._cluster_pusher.ClusterPush(pieces, observation, rng)

@@ -133,7 +133,7 @@ class OraclePolicy:
             return GraspAction(x=float(candidate.point[0]), y=float(candidate.point[1]),
                                theta=candidate.theta,
                                target_bin=piece.detection.piece_class, confidence=1.0)
-        return self._Push(pieces, observation, rng)
+        return self.ClusterPush(pieces, observation, rng)
 
     def _BestGrasp(self, pieces: list[SeenPiece],
                    observation: Observation) -> GraspCandidate | None:
@@ -210,8 +210,8 @@ class OraclePolicy:
                     return False
         return bool(FingersClearWalls(point, theta, opening, observation.workspace))
 
-    def _Push(self, pieces: list[SeenPiece], observation: Observation,
-              rng: np.random.Generator) -> PushAction | None:
+    def ClusterPush(self, pieces: list[SeenPiece], observation: Observation,
+                    rng: np.random.Generator) -> PushAction | None:
         """Sweep through the largest cluster from a free start point, towards the tray.
 
         After pushes that moved nothing (a cluster wedged in a corner), the next cluster in
