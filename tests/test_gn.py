@@ -41,7 +41,7 @@ from planning.policies.oracle import (
     OraclePolicy,
 )
 from planning.policies.push_grasp import ChoosesPush, PushGraspPolicy
-from planning.policies.push_sampling import CONTACT_GAP
+from planning.policies.push_sampling import CONTACT_GAP, RunUpAndEnd
 from planning.policy_system import PolicyRequest, PolicySystem
 from scrapsort.errors import UserInputError
 from scrapsort.scenario import MotionConfig, OracleConfig, PushGraspConfig, Scenario
@@ -498,11 +498,7 @@ def test_baseline_keeps_the_open_fingers_off_the_walls():
 
 def _SweepClearsTheWalls(push: PushAction) -> bool:
     """Whether the brush block stays clear of the walls from landing to the sweep's end."""
-    motion = MotionConfig()
-    direction = np.array([np.cos(push.theta), np.sin(push.theta)])
-    start = np.array([push.x, push.y])
-    shift = FitSweepInsideTray(start - motion.push_run_up * direction,
-                               start + motion.push_length * direction, push.theta, WORKSPACE)
+    shift = FitSweepInsideTray(*RunUpAndEnd(push, MotionConfig()), push.theta, WORKSPACE)
     return shift is not None and not shift.any()
 
 

@@ -20,6 +20,7 @@ from planning.policies.oracle import (
     OraclePolicy,
 )
 from planning.policies.piece_geometry import PointsInRectangle
+from planning.policies.push_sampling import RunUpAndEnd
 from scrapsort.scenario import MotionConfig, OracleConfig
 
 PIECES = [TrackedPiece("a", "Cu", 1), TrackedPiece("b", "CuAl", 2)]
@@ -172,14 +173,6 @@ def test_oracle_sees_nothing_in_an_empty_tray():
     assert policy(_Observation([]), np.random.default_rng(0)) is None
 
 
-def _RunUpAndEnd(push: PushAction) -> tuple[np.ndarray, np.ndarray]:
-    """Where the push's brush lands and where its sweep ends, world (x, y)."""
-    direction = np.array([np.cos(push.theta), np.sin(push.theta)])
-    start = np.array([push.x, push.y])
-    return (start - MotionConfig().push_run_up * direction,
-            start + MotionConfig().push_length * direction)
-
-
 def test_oracle_does_not_repeat_a_push_that_moved_nothing():
     policy = OraclePolicy(OracleConfig(), MotionConfig())
     # Three touching pieces against the tray's +x wall: no push fits behind them.
@@ -195,7 +188,8 @@ def test_oracle_does_not_repeat_a_push_that_moved_nothing():
         # The brush comes down inside the tray and ends its sweep there, clear of the walls:
         # on a wall it is knocked out of the pads, and run into one it turns in them (the
         # default episode at 0e3b064 lost its brush so).
-        assert not FitSweepInsideTray(*_RunUpAndEnd(push), push.theta, WORKSPACE).any()
+        run_up, end = RunUpAndEnd(push, MotionConfig())
+        assert not FitSweepInsideTray(run_up, end, push.theta, WORKSPACE).any()
 
 
 def test_oracle_sweeps_a_cluster_out_of_a_corner_without_touching_the_walls():
@@ -206,7 +200,7 @@ def test_oracle_sweeps_a_cluster_out_of_a_corner_without_touching_the_walls():
     observation = _Observation(wedged)
     push = policy(observation, np.random.default_rng(0))
     assert isinstance(push, PushAction)
-    run_up, end = _RunUpAndEnd(push)
+    run_up, end = RunUpAndEnd(push, MotionConfig())
     assert not FitSweepInsideTray(run_up, end, push.theta, WORKSPACE).any()
     start = np.array([push.x, push.y])
     v, u = np.nonzero(np.any([detection.mask for detection in observation.detections], axis=0))

@@ -45,7 +45,7 @@ def PushFromContact(contact_xy: np.ndarray, angle: float) -> PushAction:
     return PushAction(x=float(start[0]), y=float(start[1]), theta=float(angle))
 
 
-def _RunUpAndEnd(push: PushAction, motion: MotionConfig) -> tuple[np.ndarray, np.ndarray]:
+def RunUpAndEnd(push: PushAction, motion: MotionConfig) -> tuple[np.ndarray, np.ndarray]:
     """Where the brush lands (the run-up point) and where its sweep ends, world (x, y)."""
     direction = np.array([np.cos(push.theta), np.sin(push.theta)])
     start = np.array([push.x, push.y])
@@ -56,7 +56,7 @@ def PushInsideTray(push: PushAction, workspace: WorkspaceBounds,
                    motion: MotionConfig) -> bool:
     """Whether the brush lands inside the tray, clear of the walls, and ends its sweep inside
     it (a brush landing on a wall is knocked out of the pads)."""
-    run_up, end = _RunUpAndEnd(push, motion)
+    run_up, end = RunUpAndEnd(push, motion)
     return bool(workspace.Contains(run_up, margin=LANDING_WALL_MARGIN)[0]
                 and workspace.Contains(end, margin=END_WALL_MARGIN)[0])
 
@@ -66,7 +66,7 @@ def PushFits(push: PushAction, all_xy: np.ndarray, workspace: WorkspaceBounds,
     """Whether the brush lands on free floor inside the tray and ends its sweep inside it."""
     if not PushInsideTray(push, workspace, motion):
         return False
-    run_up, _ = _RunUpAndEnd(push, motion)
+    run_up, _ = RunUpAndEnd(push, motion)
     landing = PointsInRectangle(all_xy, run_up, push.theta,
                                 BRUSH_HALF_THICKNESS + LANDING_CLEARANCE,
                                 BRUSH_HALF_WIDTH + LANDING_CLEARANCE)
