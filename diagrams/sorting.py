@@ -203,6 +203,7 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
         builder.Connect(station.GetOutputPort(port), planner.GetInputPort(port))
     builder.Connect(station.GetOutputPort("gripper.width"), planner.GetInputPort("gripper_width"))
     builder.Connect(policy_system.GetOutputPort("action"), planner.GetInputPort("action"))
+    builder.Connect(detector.GetOutputPort("detections"), planner.GetInputPort("detections"))
     builder.Connect(planner.GetOutputPort("policy_request"),
                     policy_system.GetInputPort("request"))
     builder.Connect(planner.GetOutputPort("gripper_command"),

@@ -110,6 +110,12 @@ class ActionRecord:
     tracking_error: float = 0.0
     # Release retries (shakes) the grasp needed because a piece stayed on a pad.
     release_retries: int = 0
+    # The look at the tray from above the bin (episode.bin_check; grasps): each class's mask
+    # area lost from the tray since the grasp began, px, and the bin the pads opened over
+    # (the target's, or that of the one class that lost a piece when the target's lost none);
+    # empty and None when no check ran.
+    tray_area_lost: dict[str, int] = dataclasses.field(default_factory=dict)
+    checked_bin: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)

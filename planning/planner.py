@@ -26,6 +26,7 @@ from planning.actions import (
     GripperClear,
     Outcome,
 )
+from planning.bin_check import BinCheck, CheckBin, TrayView, ViewTray
 from planning.judge import (
     HELD,
     TRAY,
@@ -42,6 +43,7 @@ from planning.primitives import (
     PlanClearGripper,
     PlanGrasp,
     PlanPush,
+    PlanRedirect,
     PlanReleaseRetry,
     PrimitiveGeometry,
 )
@@ -106,6 +108,10 @@ class PlannerState:
     slip: float | None = None
     forces_by_body: tuple[tuple[int, float], ...] = ()
     tracking_error: float = 0.0
+    # The tray's detections when the grasp began, and the look at them from above the bin
+    # (episode.bin_check; None until it ran).
+    tray_before: TrayView | None = None
+    bin_check: BinCheck | None = None
     last_grasp_failed: bool = False
     pushes_without_effect: int = 0
     # (x, y, theta) of the grasps that failed since an action last moved a piece.
@@ -131,6 +137,8 @@ class Planner(LeafSystem):
         body_poses, body_spatial_velocities, contact_results: from the station's plant.
         gripper_width: the opening between the pads, m.
         action: the policy's next action (evaluated only when the arm is idle and settled).
+        detections: list[Detection], the policy's; read when a grasp begins and at the end of
+            its carry (episode.bin_check); optional: unconnected, no check runs.
     Output ports:
         X_WT_desired: the commanded tcp pose (RigidTransform).
         gripper_command: the commanded pad opening, m.
@@ -169,6 +177,8 @@ class Planner(LeafSystem):
         )
         self._gripper_width = self.DeclareVectorInputPort("gripper_width", 1)
         self._action = self.DeclareAbstractInputPort("action", AbstractValue.Make(object()))
+        self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
+        self._classes = tuple(sorted(geometry.bin_centers))
 
         initial = PlannerState(
             mode=Mode.SETTLING, mode_start_time=0.0, minimum_wait=initial_settle_time,
@@ -266,6 +276,18 @@ class Planner(LeafSystem):
             updates["X_FPieces_lift"] = tuple(
                 (piece.body_index, X_WF.InvertAndCompose(poses[piece.body_index]))
                 for piece in self._pieces if piece.name in held)
+        carry = plan.phases.get("carry")
+        if (state.tray_before is not None and state.bin_check is None and carry is not None
+                and time >= carry[1]):
+            check = CheckBin(state.action.target_bin, self._classes, state.tray_before,
+                             ViewTray(self._detections.Eval(context)),
+                             self._episode.bin_check)
+            updates["bin_check"] = check
+            if check.bin != state.action.target_bin:
+                redirect = PlanRedirect(time, plan.PoseAt(time), plan.OpeningAt(time),
+                                        check.bin, self._geometry)
+                plan = dataclasses.replace(redirect, phases={**plan.phases, **redirect.phases})
+                updates["plan"] = plan
         release = plan.phases.get("release")
         if release is not None and time >= release[0] and state.held_at_release is None:
             updates["held_at_release"] = self._HeldPieces(poses)
@@ -339,8 +361,11 @@ class Planner(LeafSystem):
         if action is None:
             # The policy sees no piece it can grasp or push (or none at all).
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="no_action")
+        tray_before = None
         if isinstance(action, GraspAction):
             plan = PlanGrasp(action, time, state.X_WT_hold, self._geometry)
+            if self._episode.bin_check.enabled and self._detections.HasValue(context):
+                tray_before = ViewTray(self._detections.Eval(context))
         else:
             X_WBrush = poses[self._brush_body_index]
             if X_WBrush.rotation().matrix()[2, 2] < BRUSH_STANDING_COSINE:
@@ -356,6 +381,7 @@ class Planner(LeafSystem):
             release_retries=0, force_at_lift=None,
             X_FPieces_lift=(), slip=None,
             forces_by_body=(), tracking_error=0.0, clear_attempts=0,
+            tray_before=tray_before, bin_check=None,
         )
 
     def _FollowClear(self, context, state: PlannerState) -> PlannerState:
@@ -433,6 +459,8 @@ class Planner(LeafSystem):
             pieces_disturbed=[name for name in judgement.pieces_moved if name not in carried],
             tracking_error=round(state.tracking_error, 5),
             release_retries=state.release_retries,
+            tray_area_lost=dict(state.bin_check.area_lost) if state.bin_check else {},
+            checked_bin=state.bin_check.bin if state.bin_check else None,
         )
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":
@@ -467,10 +495,11 @@ def _SettleAfter(plan: MotionPlan, time: float) -> dict:
 
 
 def _LastGraspBin(records: tuple[ActionRecord, ...]) -> str | None:
-    """The target bin of the latest grasp, where a piece still on the gripper is taken."""
+    """The bin the latest grasp released over (its target, or the bin check's), where a piece
+    still on the gripper is taken."""
     for record in reversed(records):
         if record.action_type == "grasp":
-            return record.parameters["target_bin"]
+            return record.checked_bin or record.parameters["target_bin"]
     return None
 
 

@@ -54,11 +54,36 @@ def PlanGrasp(action: GraspAction, start_time: float, X_WT_start: RigidTransform
     builder.MoveTo(TopDownGripperPose(action.x, action.y, z_travel, theta),
                    motion.move_duration, "move_to_grasp")
     _ApproachCloseLift(builder, action.x, action.y, theta, geometry, opening)
-    _CarryAndLower(builder, action.target_bin, theta, geometry)
+    _CarryAndRelease(builder, action.target_bin, theta, geometry)
+    return builder.Build()
+
+
+def PlanRedirect(start_time: float, X_WT_start: RigidTransform, opening: float,
+                 target_bin: str, geometry: PrimitiveGeometry) -> MotionPlan:
+    """Carrying a piece at the end of a grasp's carry, with the pads commanded to ``opening``:
+    back over the tray ("redirect") and on to above ``target_bin``, down, release, home (a
+    grasp's phases "carry", "lower", "release", "return"), for a piece that the tray says
+    belongs in another bin."""
+    theta = ClosingAxisAngle(X_WT_start)
+    builder = MotionBuilder(start_time, X_WT_start, opening)
+    # By way of the home pose's (x, y) at travel height: the straight line between the bins
+    # passes over the UR5's base, where the arm is singular.
+    home_x, home_y, _ = geometry.X_WT_home.translation()
+    builder.MoveTo(TopDownGripperPose(home_x, home_y, geometry.floor_height
+                                      + geometry.motion.travel_height, theta),
+                   geometry.motion.carry_duration, "redirect")
+    _CarryAndRelease(builder, target_bin, theta, geometry)
+    return builder.Build()
+
+
+def _CarryAndRelease(builder: MotionBuilder, target_bin: str, theta: float,
+                     geometry: PrimitiveGeometry) -> None:
+    """The end of a grasp: carry and lower to the bin, open the pads, return home."""
+    motion = geometry.motion
+    _CarryAndLower(builder, target_bin, theta, geometry)
     builder.SetOpening(motion.pregrasp_opening)
     builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release")
     builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
-    return builder.Build()
 
 
 def PlanReleaseRetry(start_time: float, X_WT_start: RigidTransform, reclose: bool,

@@ -242,6 +242,20 @@ class ScriptedAction:
 
 
 @dataclasses.dataclass
+class BinCheckConfig:
+    # At the end of a grasp's carry, with the arm over the bin and out of the camera's view of
+    # the tray, look at the tray again: when the aimed-at class lost no piece's area and one
+    # other class did, the grasp lifted a neighbour of that class, and the piece is carried on
+    # to that class's bin (planning/bin_check.py). Off, every grasp releases over its target.
+    enabled: bool = True
+    # A class lost a piece when its masks' area fell by at least this fraction of the median
+    # detection's area before the grasp, and lost none when it fell by less than
+    # ``kept_fraction`` of it.
+    lost_fraction: float = 0.5
+    kept_fraction: float = 0.2
+
+
+@dataclasses.dataclass
 class EpisodeConfig:
     # Policy: "oracle" (geometric choices on the detections), "gn" (the Grasp Network's
     # push-grasp policy, Alg. 2, with ``gn_checkpoint``), "heuristic" (the paper's engineered
@@ -255,6 +269,8 @@ class EpisodeConfig:
     gn_checkpoint: str = ""
     # The "gn" policy's choice between pushing and grasping.
     push_grasp: PushGraspConfig = dataclasses.field(default_factory=PushGraspConfig)
+    # The look at the tray from above the bin, before the release.
+    bin_check: BinCheckConfig = dataclasses.field(default_factory=BinCheckConfig)
     # The episode stops after this many actions or this much simulated time, s.
     max_actions: int = 60
     max_sim_time: float = 600.0

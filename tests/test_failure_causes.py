@@ -51,6 +51,9 @@ STUCK_SCENE = {
     "episode": {"script": [_Grasp(0.452, 0.0, 1.5015)]},
 }
 
+# The copper piece grasped for the CuAl bin (the "wrong_bin" scene).
+WRONG_BIN_GRASP = _Grasp(0.44, 0.0, math.pi / 2, "CuAl")
+
 SCENES = {
     # Closing on an empty patch of the tray.
     "missed": {"episode": {"script": [_Grasp(0.55, 0.1, 0.0)]}},
@@ -59,7 +62,9 @@ SCENES = {
                   "episode": {"script": [_Grasp(0.4925, 0.0, 0.0)]}},
     # A copper piece carried to the CuAl bin (a misclassification). Pinched 1 cm off its
     # middle: closed right across the middle, the pads squeeze it out within 2 s of the lift.
-    "wrong_bin": {"episode": {"script": [_Grasp(0.44, 0.0, math.pi / 2, "CuAl")]}},
+    # The bin check is off: it would see the Cu piece leave the tray and take it to the Cu bin
+    # (test_the_bin_check_takes_a_lifted_piece_to_its_own_bin).
+    "wrong_bin": {"episode": {"script": [WRONG_BIN_GRASP], "bin_check": {"enabled": False}}},
     # Two pieces side by side, squeezed together. At the 2 ms step (2026-12-17, scenario
     # plant_config) 6 and 7 mm either side of the grasp lift both; at 6.5, 8 (the scene at
     # 4 ms) and 9 mm both are squeezed out on the way, at 7.5 mm one is lifted, and at 10 mm
@@ -194,6 +199,19 @@ def test_the_default_grip_sorts_the_pinch_that_a_light_grip_loses(tmp_path):
     assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
     assert record["pieces_into_bins"] == {"scrap_000": "CuAl"}
     assert record["finger_force_at_lift"] > 25.0  # More than the light grip could give.
+
+
+def test_the_bin_check_takes_a_lifted_piece_to_its_own_bin(tmp_path):
+    """The "wrong_bin" grasp with the bin check on (the default): from above the CuAl bin the
+    camera sees the Cu piece gone from the tray and no CuAl area gone, and the arm carries the
+    piece on to the Cu bin."""
+    scene = _Merged({"episode": {"script": [WRONG_BIN_GRASP]}})
+    (record,) = _Records(scene, tmp_path)
+    assert record["parameters"]["target_bin"] == "CuAl"
+    assert record["checked_bin"] == "Cu"
+    assert record["tray_area_lost"]["CuAl"] == 0 and record["tray_area_lost"]["Cu"] > 100
+    assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
+    assert record["pieces_into_bins"] == {"scrap_000": "Cu"}
 
 
 def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):
