@@ -99,6 +99,16 @@ def _GraspStats(grasps: list[dict]) -> dict:
             "success_rate": _Rate(successes, len(grasps))}
 
 
+def _BinCheckStats(grasps: list[dict]) -> dict[str, int]:
+    """The looks at the tray from above the bin (episode.bin_check): grasps checked, those
+    carried on to another bin than their target, and of those the ones that sorted."""
+    redirected = [r for r in grasps if r.get("checked_bin")
+                  and r["checked_bin"] != r["parameters"].get("target_bin")]
+    return {"checked": sum(1 for r in grasps if r.get("checked_bin")),
+            "redirected": len(redirected),
+            "redirected_sorted": sum(1 for r in redirected if r["outcome"] == SORTED)}
+
+
 def _ClearStats(finished) -> dict[str, int]:
     """The gripper clears between actions (summary.json's ``gripper_clears``): how many, the
     pieces they took over a bin, those that ended in one and those still on the gripper."""
@@ -178,6 +188,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         "failure_causes": causes,
         "failure_cause_rates_per_action": {c: _Rate(n, len(records)) for c, n in causes.items()},
         "gripper_clears": _ClearStats(finished),
+        "bin_checks": _BinCheckStats(grasps),
         "bin_contents": bins,
         "purity_per_bin": purity,
         "recovery_per_class": recovery,

@@ -106,9 +106,10 @@ def fixed_campaign(tmp_path):
         "pushes": 1, "bin_contents": {"Cu": {"Cu": 1}, "CuAl": {"CuAl": 1}},
         "pieces_per_class": {"Cu": 1, "CuAl": 1}}, [
         _Record(0, "push", "pushed"),
-        _Record(1, "grasp", "sorted_correctly", confidence=0.9, near=0, width=0.004),
-        _Record(2, "grasp", "sorted_correctly", confidence=0.7, near=2, target="CuAl",
-                width=0.025),
+        {**_Record(1, "grasp", "sorted_correctly", confidence=0.9, near=0, width=0.004),
+         "checked_bin": "Cu"},
+        {**_Record(2, "grasp", "sorted_correctly", confidence=0.7, near=2, target="CuAl",
+                   width=0.025), "checked_bin": "CuAl"},
     ])
     _WriteEpisode(out / "episodes" / "seed_000001", {
         **base, "pieces_total": 2, "pieces_sorted_correctly": 1, "pieces_in_wrong_bin": 1,
@@ -122,7 +123,8 @@ def fixed_campaign(tmp_path):
              "still_held": []}]}, [
         {**_Record(0, "grasp", "missed", "missed", confidence=0.3, force=0.0, near=3,
                    width=0.0), "snapshot": "snapshots/action_000.png"},
-        _Record(1, "grasp", "wrong_bin", "wrong_bin", confidence=0.9, near=0, width=0.0045),
+        {**_Record(1, "grasp", "wrong_bin", "wrong_bin", confidence=0.9, near=0,
+                   width=0.0045), "checked_bin": "CuAl"},
         _Record(2, "grasp", "sorted_correctly", confidence=0.9, near=1, width=0.006),
     ])
     snapshots = out / "episodes" / "seed_000001" / "snapshots"
@@ -155,6 +157,8 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     # Two clears of one piece (seed 0's summary has none): the second put it in its bin.
     assert a["gripper_clears"] == {"clears": 2, "pieces": 2, "pieces_into_bins": 1,
                                    "still_held": 1}
+    # Three grasps checked from above the bin, one carried on to another bin (and lost).
+    assert a["bin_checks"] == {"checked": 3, "redirected": 1, "redirected_sorted": 0}
     assert a["grasp_failure_causes_by_target_class"]["Cu"]["missed"] == 1
     assert a["grasp_failure_causes_by_target_class"]["Cu"]["wrong_bin"] == 1
     assert a["grasp_failure_causes_by_target_class"]["CuAl"]["missed"] == 0

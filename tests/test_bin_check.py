@@ -1,0 +1,79 @@
+"""The look at the tray from above the bin: which class a grasp lifted, and where it goes."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from perception.detections import BoundingBox, Detection
+from planning.bin_check import CheckBin, TrayView, ViewTray
+from planning.motion import TopDownGripperPose
+from planning.primitives import PlanRedirect, PrimitiveGeometry
+from scrapsort.scenario import BinCheckConfig, MotionConfig
+
+CLASSES = ("Cu", "CuAl")
+
+
+def _Detection(piece_class: str, rows: slice, columns: slice) -> Detection:
+    mask = np.zeros((40, 40), bool)
+    mask[rows, columns] = True
+    return Detection(mask=mask, piece_class=piece_class, score=1.0, box=BoundingBox(mask))
+
+
+def test_a_class_area_is_the_union_of_its_masks():
+    # Two overlapping Cu masks (100 and 100 px, 50 shared) and one CuAl mask (60 px).
+    view = ViewTray([_Detection("Cu", slice(0, 10), slice(0, 10)),
+                     _Detection("Cu", slice(5, 15), slice(0, 10)),
+                     _Detection("CuAl", slice(20, 26), slice(0, 10))])
+    assert view.class_areas == {"Cu": 150, "CuAl": 60}
+    assert view.median_area == 100.0
+    assert ViewTray([]) == TrayView(class_areas={}, median_area=0.0)
+
+
+BEFORE = TrayView(class_areas={"Cu": 1000, "CuAl": 800}, median_area=400.0)
+
+
+@pytest.mark.parametrize("after, lifted, bin_", [
+    # The aimed-at Cu lost nothing, CuAl lost a piece: the neighbour was lifted.
+    ({"Cu": 1000, "CuAl": 400}, ("CuAl",), "CuAl"),
+    # Cu lost a piece: as planned.
+    ({"Cu": 600, "CuAl": 800}, ("Cu",), "Cu"),
+    # Nothing went (a miss or a drop back into the tray): as planned.
+    ({"Cu": 1000, "CuAl": 800}, (), "Cu"),
+    # Both lost a piece (a mixed multi-pick): the target is kept.
+    ({"Cu": 600, "CuAl": 400}, ("Cu", "CuAl"), "Cu"),
+    # CuAl lost a piece but Cu lost more than the kept fraction (0.2 x 400 px): not sure
+    # enough, the target is kept.
+    ({"Cu": 900, "CuAl": 400}, ("CuAl",), "Cu"),
+    # Cu grew (the lifted CuAl piece had covered part of one) and CuAl lost a piece.
+    ({"Cu": 1100, "CuAl": 350}, ("CuAl",), "CuAl"),
+    # The last CuAl piece went, so CuAl has no mask left at all.
+    ({"Cu": 1000}, ("CuAl",), "CuAl"),
+])
+def test_the_bin_is_the_one_class_that_lost_a_piece_when_the_target_lost_none(after, lifted,
+                                                                             bin_):
+    check = CheckBin("Cu", CLASSES, BEFORE, TrayView(after, 400.0), BinCheckConfig())
+    assert check.lifted_classes == lifted
+    assert check.bin == bin_
+    assert check.area_lost == {c: BEFORE.class_areas[c] - after.get(c, 0) for c in CLASSES}
+
+
+def test_a_redirect_goes_by_way_of_home_to_the_new_bin_with_the_pads_closed_until_it():
+    motion = MotionConfig()
+    X_WT_home = TopDownGripperPose(0.3, 0.0, 0.4, 0.0)
+    bins = {"Cu": (0.05, 0.40, 0.008), "CuAl": (0.05, -0.40, 0.008)}
+    geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_home, bin_centers=bins,
+                                 motion=motion, gripper_speed=0.1,
+                                 X_WBrushHome=RigidTransform())
+    X_WT_start = TopDownGripperPose(0.05, -0.40, 0.01 + motion.travel_height, 1.0)
+    plan = PlanRedirect(5.0, X_WT_start, 0.0, "Cu", geometry)
+    assert plan.start_time == 5.0 and list(plan.phases) == ["redirect", "carry", "lower",
+                                                            "release", "return"]
+    middle = plan.PoseAt(plan.phases["redirect"][1]).translation()
+    np.testing.assert_allclose(middle[:2], [0.3, 0.0], atol=1e-9)  # Not over the UR5's base.
+    over_bin = plan.PoseAt(plan.phases["lower"][1]).translation()
+    np.testing.assert_allclose(over_bin, [0.05, 0.40, 0.008 + motion.release_height],
+                               atol=1e-9)
+    release_start = plan.phases["release"][0]
+    assert plan.OpeningAt(release_start - 1e-3) == 0.0  # Closed on the piece all the way,
+    assert plan.OpeningAt(release_start + 1e-3) == motion.pregrasp_opening  # opened there.
+    assert plan.PoseAt(plan.end_time).IsNearlyEqualTo(X_WT_home, 1e-9)
