@@ -220,6 +220,12 @@ class PushGraspConfig:
     # wire or an edge holds weakly and drops the piece in the carry. Where no grasp left is
     # that wide, the policy takes the best of the others.
     minimum_grip_chord: float = 0.0
+    # Of the grasps left, prefer those whose piece lies on the closing axis within this
+    # distance of the grasp's middle, m (grasp_mask.CentredGripMask); 0 prefers none. The
+    # single-piece rule lets it lie anywhere between the open pads, up to 40 mm from the
+    # middle, where one pad pushes it along the floor to the other. Where no grasp left is
+    # centred so, the policy takes the best of the others.
+    centred_grip_reach: float = 0.0
     # Open the pads for the descent only as wide as the piece between them needs
     # (grasp_mask.FittedOpening): the reach of its heightmap cells along the closing axis plus
     # ``fitted_opening_clearance`` (m) beyond each end, at most motion.pregrasp_opening. The
@@ -488,7 +494,7 @@ def ValidateScenario(scenario: Scenario) -> None:
         raise UserInputError("episode.push_grasp.avoid_recent_failures must be 0 (none) or "
                              "positive")
     for name in ("failed_grasp_exclusion_radius", "failed_grasp_exclusion_angle",
-                 "minimum_grip_chord", "recent_failure_radius"):
+                 "minimum_grip_chord", "recent_failure_radius", "centred_grip_reach"):
         if not getattr(scenario.episode.push_grasp, name) >= 0.0:
             raise UserInputError(f"episode.push_grasp.{name} must be 0 (none) or positive")
     if scenario.episode.max_actions < 1:

@@ -17,6 +17,7 @@ from gn_scenes import (
 
 from planning.actions import GraspAction, PushAction
 from planning.gn.grasp_mask import (
+    CentredGripMask,
     ClosingRegionKernel,
     ExclusionMask,
     FingerLandingMask,
@@ -275,6 +276,51 @@ def test_wide_grip_mask_measures_the_piece_across_the_pads_middles():
     assert Theta(0.0) == np.pi / 2  # No preference: the network's best.
     assert Theta(0.015) == 0.0  # The wide grip, though the network scores it lower.
     assert Theta(0.1) == np.pi / 2  # No grasp is that wide: the best of the others.
+
+
+def test_centred_grip_mask_wants_the_piece_near_the_grasps_middle_along_the_axis():
+    # The Cu piece, 40 mm along world x and 8 mm wide. Closing along y (across it) 30 mm to
+    # its side along the axis, the single-piece rule allows the grasp (the piece is on the
+    # axis, between the open pads) but one pad would push it 26 mm along the floor first.
+    heightmap = HeightmapFromObservation(SceneObservation([CU_PIECE]), CLASSES, size=224,
+                                         pixel_size=0.002)
+    angles = np.array([0.0, np.pi / 2])
+    center = RectangleCenter(*CU_PIECE[:4])
+
+    def Cell(offset):
+        return tuple(np.round(heightmap.WorldToPixels([center + np.array(offset)])[0])
+                     .astype(int))
+
+    single = SinglePieceMask(heightmap, angles, 0.08)
+    centred = CentredGripMask(heightmap, angles, 0.08, 0.012)
+    assert single[1][Cell((0.0, 0.0))] and centred[1][Cell((0.0, 0.0))]
+    assert single[1][Cell((0.0, 0.03))] and not centred[1][Cell((0.0, 0.03))]
+    # Along the piece, 30 mm from its middle, its end is 10 mm from the grasp's middle.
+    assert centred[0][Cell((0.03, 0.0))]
+    assert not CentredGripMask(heightmap, angles, 0.08, 0.006)[0][Cell((0.03, 0.0))]
+    # Where no piece is between the pads nothing is centred.
+    assert not centred[:, Cell((0.0, 0.1))[0], Cell((0.0, 0.1))[1]].any()
+
+    class OffCentreThenCentred(StubNetwork):
+        """Best 30 mm to the piece's side along the axis (0.95), second on it (0.9)."""
+
+        def Predict(self, heightmap):
+            prediction = super().Predict(heightmap)
+            on_piece = np.round(heightmap.WorldToPixels([center])[0]).astype(int)
+            prediction.scores[prediction.rotation_index, on_piece[0], on_piece[1]] = 0.9
+            return prediction
+
+    def Grasp(reach):
+        policy = PushGraspPolicy(OffCentreThenCentred(0.95, center + np.array([0.0, 0.03]),
+                                                      theta=np.pi / 2),
+                                 PushGraspConfig(centred_grip_reach=reach), MotionConfig())
+        grasp = policy(SceneObservation([CU_PIECE]), np.random.default_rng(0))
+        assert isinstance(grasp, GraspAction) and grasp.target_bin == "Cu"
+        return np.array([grasp.x, grasp.y])
+
+    # Within a few cells: the best, then the centred one (30 mm apart).
+    assert np.linalg.norm(Grasp(0.0) - (center + [0.0, 0.03])) < 0.005
+    assert np.linalg.norm(Grasp(0.012) - center) < 0.005
 
 
 def test_fitted_opening_passes_the_piece_by_the_clearance_and_no_more():

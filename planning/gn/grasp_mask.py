@@ -2,7 +2,7 @@
 
 The heightmap covers the tray's floor only, so the network cannot see the walls; and a grasp
 that failed without moving anything fails again on the unchanged scene (the simulation is
-deterministic, the network does not learn during an episode). Five masks, True where
+deterministic, the network does not learn during an episode). Six masks, True where
 allowed:
 
 - WallClearMask: the open fingers' footprint (their outer faces along the closing axis, the
@@ -25,6 +25,8 @@ allowed:
   the pad's face.)
 - WideGripMask: the piece's silhouette is at least a given width across where the pads'
   middles meet, meant to keep them from pinching a wire or an edge, which they hold weakly.
+- CentredGripMask: the piece lies on the closing axis near the grasp's middle, so that both
+  pads meet it at once instead of one pushing it along the floor to the other.
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
@@ -130,13 +132,16 @@ def FingerLandingMask(heightmap: Heightmap, angles: np.ndarray, opening: float) 
         for theta in angles])
 
 
-def _PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray,
-                      opening: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray, opening: float,
+                      centre_reach: float | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """For pads open by ``opening`` across angles[k] at each cell, (R, S, S) each: how many
     detections have at least OVERLAP_CELLS cells in the region they close over; whether one
-    of those reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it); and the
+    of those reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it); the
     silhouette chord of those pieces along the axis, m (their cells in the central strip
-    over the strip's cells per metre of its length)."""
+    over the strip's cells per metre of its length); and (with ``centre_reach``, else None)
+    whether one of those has a cell in the central strip within ``centre_reach`` of the
+    grasp's middle along the axis."""
     size = heightmap.size
     kernels = [ClosingRegionKernel(float(theta), opening, heightmap.pixel_size)
                for theta in angles]
@@ -146,6 +151,12 @@ def _PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray,
     counts = np.zeros((len(angles), size, size), np.int32)
     central = np.zeros((len(angles), size, size), bool)
     chord = np.zeros((len(angles), size, size), np.float32)
+    centred = None
+    if centre_reach is not None:
+        centred = np.zeros((len(angles), size, size), bool)
+        centre_kernels = [ClosingRegionKernel(float(theta), min(2.0 * centre_reach, opening),
+                                              heightmap.pixel_size, CENTRAL_HALF_WIDTH)
+                          for theta in angles]
     for index in np.unique(heightmap.instances):
         if index < 0:
             continue
@@ -165,7 +176,11 @@ def _PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray,
             central[rotation, r0:r1, c0:c1] |= counted & (cells >= 0.5)
             chord[rotation, r0:r1, c0:c1] += np.where(
                 counted, cells * opening / float(central_kernel.sum()), 0.0)
-    return counts, central, chord
+            if centred is not None:
+                near = cv2.filter2D(piece, -1, centre_kernels[rotation],
+                                    borderType=cv2.BORDER_CONSTANT)
+                centred[rotation, r0:r1, c0:c1] |= counted & (near >= 0.5)
+    return counts, central, chord, centred
 
 
 def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
@@ -174,7 +189,7 @@ def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) ->
     reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it), where the
     pads' middles meet. A piece that only reaches into the region's side is caught by the
     pads' ends and squeezed out of them."""
-    counts, central, _ = _PiecesClosedOver(heightmap, angles, opening)
+    counts, central, _, _ = _PiecesClosedOver(heightmap, angles, opening)
     return (counts == 1) & central
 
 
@@ -187,8 +202,19 @@ def WideGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
     pinch across a wire or an edge holds weakly. The silhouette's width turned out not to
     tell that opening on the Sec. VI-D piles (README), so the policy does not use this by
     default."""
-    _, _, chord = _PiecesClosedOver(heightmap, angles, opening)
+    _, _, chord, _ = _PiecesClosedOver(heightmap, angles, opening)
     return chord >= minimum_chord
+
+
+def CentredGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
+                    reach: float) -> np.ndarray:
+    """(R, S, S) bool: a piece the pads close over (as SinglePieceMask counts them) lies on the
+    closing axis within ``reach`` of the grasp's middle. The single-piece rule lets the piece
+    lie anywhere along the axis between the open pads, up to half the opening from the
+    middle; there one pad meets it long before the other and pushes it along the floor, and
+    a bent piece turns out from between them."""
+    _, _, _, centred = _PiecesClosedOver(heightmap, angles, opening, reach)
+    return centred
 
 
 def _ClosingRegionAt(heightmap: Heightmap, theta: float, row: int, column: int,

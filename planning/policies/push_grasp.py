@@ -33,6 +33,7 @@ from planning.actions import Action, GraspAction, PushAction
 from planning.gn.config import GraspNetworkConfig
 from planning.gn.grasp_mask import (
     BestAllowedGrasp,
+    CentredGripMask,
     ClassClosedOver,
     ExclusionMask,
     FingerLandingMask,
@@ -121,9 +122,10 @@ class PushGraspPolicy:
         """The network's best grasp that clears the walls, has not failed on this scene,
         (with ``single_piece_grasps``) closes over exactly one piece and (with
         ``clear_finger_landing``) lands its fingers on free floor; of those, the ones away from
-        the grasps that failed in the last ``avoid_recent_failures`` actions, if any, and of
-        those the ones whose pads close where the piece is at least ``minimum_grip_chord``
-        across, if any."""
+        the grasps that failed in the last ``avoid_recent_failures`` actions, if any; of those
+        the ones whose piece lies on the axis within ``centred_grip_reach`` of the grasp's
+        middle, if any; and of those the ones whose pads close where the piece is at least
+        ``minimum_grip_chord`` across, if any."""
         angles = RotationAngles(self._network.config)
         allowed = WallClearMask(heightmap, angles, observation.workspace,
                                 self._motion.pregrasp_opening)
@@ -142,6 +144,12 @@ class PushGraspPolicy:
                                            self._config.recent_failure_radius, np.pi / 2)
             if away.any():
                 allowed = away  # A preference: with nothing else, the failed place again.
+        if self._config.centred_grip_reach > 0.0:
+            centred = allowed & CentredGripMask(heightmap, angles,
+                                                self._motion.pregrasp_opening,
+                                                self._config.centred_grip_reach)
+            if centred.any():
+                allowed = centred  # A preference: an off-centre grasp still beats none.
         if self._config.minimum_grip_chord > 0.0:
             wide = allowed & WideGripMask(heightmap, angles, self._motion.pregrasp_opening,
                                           self._config.minimum_grip_chord)
