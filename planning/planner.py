@@ -2,10 +2,11 @@
 
 Modes: SETTLING (wait until every piece is still, then judge the last action from the plant
 state and ask the policy for the next one), EXECUTING (follow the primitive's motion plan while
-watching finger contacts and the pad opening), CLEARING (between actions, take a piece still on
-the gripper back over its bin and shake it off, motion.clear_attempts), DONE. The state lives
-in the context's abstract state, updated by one periodic unrestricted update, so a context can
-be cloned and replayed.
+watching finger contacts and the pad opening; at the end of a grasp's carry, look at the tray
+again and carry on to another bin if it says so, episode.bin_check), CLEARING (between
+actions, take a piece still on the gripper back over its bin and shake it off,
+motion.clear_attempts), DONE. The state lives in the context's abstract state, updated by one
+periodic unrestricted update, so a context can be cloned and replayed.
 """
 
 import dataclasses
