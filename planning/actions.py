@@ -44,6 +44,8 @@ class Outcome(enum.Enum):
     SORTED_CORRECTLY = "sorted_correctly"  # One piece grasped and put in its bin.
     WRONG_BIN = "wrong_bin"  # One piece grasped and put in another class's bin.
     MULTI_PICK = "multi_pick"  # Several pieces ended in the bin at once.
+    # A mixed multi-pick seen by the bin check and released back over the tray.
+    RETURNED_TO_TRAY = "returned_to_tray"
     DROPPED_IN_TRANSIT = "dropped_in_transit"  # Held after the lift, lost before the release.
     # Held until the pads opened over the bin, then landed outside it (bounced out, or fell
     # past its wall).
@@ -65,7 +67,7 @@ FAILURE_CAUSES = (
     "dropped_in_transit",  # Held after the lift, slipped or dropped before the bin.
     "lost_at_release",  # Held over the bin until the release, but did not end in it.
     "stuck_to_gripper",  # Still on the pads after the release.
-    "multi_pick",  # Several pieces carried into a bin at once.
+    "multi_pick",  # Several pieces lifted at once: into a bin, or (bin check) back to the tray.
     "wrong_bin",  # One piece put into another class's bin (misclassified).
     "pushed_out_of_workspace",  # A piece left the tray and landed in no bin.
     "unreachable",  # Differential IK could not follow the motion.

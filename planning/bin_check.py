@@ -15,6 +15,9 @@ import numpy as np
 from perception.detections import Detection
 from scrapsort.scenario import BinCheckConfig
 
+# BinCheck.bin for pieces to be released back over the tray (a mixed multi-pick).
+BACK_TO_TRAY = "tray"
+
 
 @dataclasses.dataclass(frozen=True)
 class TrayView:
@@ -29,7 +32,7 @@ class TrayView:
 class BinCheck:
     """What the check found: each class's area lost from the tray since the grasp began (px;
     negative when it grew, as when a lifted piece uncovers another), the classes that lost a
-    piece, and the bin to release over."""
+    piece, and the bin to release over (BACK_TO_TRAY: back over the tray)."""
 
     area_lost: dict[str, int]
     lifted_classes: tuple[str, ...]
@@ -51,12 +54,17 @@ def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after:
              config: BinCheckConfig) -> BinCheck:
     """The bin to release over: ``target_bin``, unless the target class lost less than
     ``config.kept_fraction`` of the median piece's area and exactly one other class lost at
-    least ``config.lost_fraction`` of it, which then names the bin. A mixed multi-pick (both
-    lost a piece) or a grasp that lifted nothing keeps the target."""
+    least ``config.lost_fraction`` of it, which then names the bin. A grasp that lifted
+    nothing keeps the target, and so does a mixed multi-pick (both lost a piece), unless
+    ``config.return_mixed`` and every class lost at least ``config.mixed_fraction`` of the
+    median area: then BACK_TO_TRAY."""
     lost = {c: before.class_areas.get(c, 0) - after.class_areas.get(c, 0) for c in classes}
     lifted = tuple(c for c in classes if lost[c] >= config.lost_fraction * before.median_area)
     chosen = target_bin
     if (len(lifted) == 1 and lifted[0] != target_bin
             and lost.get(target_bin, 0) < config.kept_fraction * before.median_area):
         chosen = lifted[0]
+    if config.return_mixed and classes and all(
+            lost[c] >= config.mixed_fraction * before.median_area for c in classes):
+        chosen = BACK_TO_TRAY
     return BinCheck(area_lost=lost, lifted_classes=lifted, bin=chosen)

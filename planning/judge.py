@@ -118,7 +118,8 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
                 approach_contact_force: float, collision_force: float,
                 tracking_error: float = 0.0, unreachable_error: float = np.inf,
                 timed_out: bool = False, held_after_release: tuple[str, ...] = (),
-                held_at_release: tuple[str, ...] = ()) -> Judgement:
+                held_at_release: tuple[str, ...] = (),
+                returned_to_tray: bool = False) -> Judgement:
     """Classifies one action's outcome from the pieces' locations before and after it.
 
     An action cut short by the episode's time budget is a timeout; one during which the tcp
@@ -128,12 +129,14 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
     collision: a finger held up by a wall makes the arm lag too. ``approach_contact_force``
     counts the fingers' contact with pieces and with the tray walls before the pads close.
     ``held_at_release`` are the pieces still in the air when the pads began to open over the
-    bin, ``held_after_release`` those still there when they had opened.
+    bin, ``held_after_release`` those still there when they had opened. With
+    ``returned_to_tray`` the pads opened over the tray instead (the bin check saw a mixed
+    multi-pick): what went into no bin is ``returned_to_tray``, a failed multi-pick.
     """
     judgement = _JudgeAction(action_type, pieces, locations_before, locations_after,
                              positions_before, positions_after, held_after_lift,
                              approach_contact_force, collision_force, held_after_release,
-                             held_at_release)
+                             held_at_release, returned_to_tray)
     if timed_out:
         return dataclasses.replace(judgement, outcome=Outcome.TIMEOUT, failure_cause="timeout")
     failed = judgement.outcome in (Outcome.MISSED, Outcome.NO_EFFECT)
@@ -145,7 +148,8 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
 
 def _JudgeAction(action_type, pieces, locations_before, locations_after, positions_before,
                  positions_after, held_after_lift, approach_contact_force,
-                 collision_force, held_after_release, held_at_release) -> Judgement:
+                 collision_force, held_after_release, held_at_release,
+                 returned_to_tray=False) -> Judgement:
     moved = [piece.name for piece, before, after in
              zip(pieces, positions_before, positions_after, strict=True)
              if np.linalg.norm(after - before) > MOVED_DISTANCE]
@@ -173,6 +177,8 @@ def _JudgeAction(action_type, pieces, locations_before, locations_after, positio
         # Still on the pads when they had opened over the bin (it may fall off later, on the
         # way back): the release failed, not the transport.
         outcome, cause = Outcome.STUCK_TO_GRIPPER, "stuck_to_gripper"
+    elif returned_to_tray:
+        outcome, cause = Outcome.RETURNED_TO_TRAY, "multi_pick"
     elif held_at_release:
         # Carried all the way, then not caught by the bin.
         outcome, cause = Outcome.LOST_AT_RELEASE, "lost_at_release"

@@ -27,7 +27,7 @@ from planning.actions import (
     GripperClear,
     Outcome,
 )
-from planning.bin_check import BinCheck, CheckBin, TrayView, ViewTray
+from planning.bin_check import BACK_TO_TRAY, BinCheck, CheckBin, TrayView, ViewTray
 from planning.judge import (
     HELD,
     TRAY,
@@ -46,6 +46,7 @@ from planning.primitives import (
     PlanPush,
     PlanRedirect,
     PlanReleaseRetry,
+    PlanReturnToTray,
     PrimitiveGeometry,
 )
 from scrapsort.scenario import EpisodeConfig
@@ -285,8 +286,11 @@ class Planner(LeafSystem):
                              self._episode.bin_check)
             updates["bin_check"] = check
             if check.bin != state.action.target_bin:
-                redirect = PlanRedirect(time, plan.PoseAt(time), plan.OpeningAt(time),
-                                        check.bin, self._geometry)
+                start = (time, plan.PoseAt(time), plan.OpeningAt(time))
+                redirect = (PlanReturnToTray(*start, (state.action.x, state.action.y),
+                                             self._geometry)
+                            if check.bin == BACK_TO_TRAY
+                            else PlanRedirect(*start, check.bin, self._geometry))
                 plan = dataclasses.replace(redirect, phases={**plan.phases, **redirect.phases})
                 updates["plan"] = plan
         release = plan.phases.get("release")
@@ -432,6 +436,8 @@ class Planner(LeafSystem):
             tracking_error=state.tracking_error, unreachable_error=UNREACHABLE_TRACKING_ERROR,
             timed_out=timed_out, held_after_release=tuple(state.held_after_release or ()),
             held_at_release=tuple(state.held_at_release or ()),
+            returned_to_tray=(state.bin_check is not None
+                              and state.bin_check.bin == BACK_TO_TRAY),
         )
         held = set(state.held_after_lift)
         forces = dict(state.forces_by_body)
@@ -500,7 +506,9 @@ def _LastGraspBin(records: tuple[ActionRecord, ...]) -> str | None:
     still on the gripper is taken."""
     for record in reversed(records):
         if record.action_type == "grasp":
-            return record.checked_bin or record.parameters["target_bin"]
+            if record.checked_bin and record.checked_bin != BACK_TO_TRAY:
+                return record.checked_bin
+            return record.parameters["target_bin"]
     return None
 
 

@@ -76,6 +76,26 @@ def PlanRedirect(start_time: float, X_WT_start: RigidTransform, opening: float,
     return builder.Build()
 
 
+def PlanReturnToTray(start_time: float, X_WT_start: RigidTransform, opening: float,
+                     xy: tuple[float, float], geometry: PrimitiveGeometry) -> MotionPlan:
+    """Carrying pieces at the end of a grasp's carry, with the pads commanded to ``opening``:
+    back over the tray at ``xy`` (where they were grasped), down to
+    motion.return_release_height above its floor, release, home (phases "carry", "lower",
+    "release", "return"), for a mixed multi-pick that no bin should take."""
+    motion = geometry.motion
+    theta = ClosingAxisAngle(X_WT_start)
+    builder = MotionBuilder(start_time, X_WT_start, opening)
+    builder.MoveTo(TopDownGripperPose(*xy, geometry.floor_height + motion.travel_height, theta),
+                   motion.carry_duration, "carry")
+    builder.MoveTo(TopDownGripperPose(*xy, geometry.floor_height
+                                      + motion.return_release_height, theta),
+                   motion.lower_duration, "lower")
+    builder.SetOpening(motion.pregrasp_opening)
+    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release")
+    builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
+    return builder.Build()
+
+
 def _CarryAndRelease(builder: MotionBuilder, target_bin: str, theta: float,
                      geometry: PrimitiveGeometry) -> None:
     """The end of a grasp: carry and lower to the bin, open the pads, return home."""

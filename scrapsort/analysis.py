@@ -10,6 +10,7 @@ import json
 import pathlib
 
 from planning.actions import FAILURE_CAUSES
+from planning.bin_check import BACK_TO_TRAY
 from scrapsort.campaign import CAMPAIGN_FILE_NAME, ERROR_FILE_NAME, SUMMARY_FILE_NAME
 from scrapsort.errors import UserInputError
 
@@ -101,12 +102,14 @@ def _GraspStats(grasps: list[dict]) -> dict:
 
 def _BinCheckStats(grasps: list[dict]) -> dict[str, int]:
     """The looks at the tray from above the bin (episode.bin_check): grasps checked, those
-    carried on to another bin than their target, and of those the ones that sorted."""
-    redirected = [r for r in grasps if r.get("checked_bin")
+    carried on to another bin than their target and of those the ones that sorted, and the
+    mixed multi-picks taken back to the tray (return_mixed)."""
+    redirected = [r for r in grasps if r.get("checked_bin") not in (None, BACK_TO_TRAY)
                   and r["checked_bin"] != r["parameters"].get("target_bin")]
     return {"checked": sum(1 for r in grasps if r.get("checked_bin")),
             "redirected": len(redirected),
-            "redirected_sorted": sum(1 for r in redirected if r["outcome"] == SORTED)}
+            "redirected_sorted": sum(1 for r in redirected if r["outcome"] == SORTED),
+            "returned_to_tray": sum(1 for r in grasps if r.get("checked_bin") == BACK_TO_TRAY)}
 
 
 def _ClearStats(finished) -> dict[str, int]:

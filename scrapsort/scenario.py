@@ -150,6 +150,9 @@ class MotionConfig:
     lower_duration: float = 0.6
     # Height above the bin floor at which the gripper releases a piece, m.
     release_height: float = 0.16
+    # The tcp's height above the tray floor where a mixed multi-pick is released back into the
+    # tray (episode.bin_check.return_mixed), m.
+    return_release_height: float = 0.08
     # Opening commanded before a grasp, m (the 2F-85 opens up to 0.085).
     pregrasp_opening: float = 0.08
     # A piece can stay wedged on a pad when the pads open over the bin (a bent tube clipped
@@ -259,6 +262,12 @@ class BinCheckConfig:
     # ``kept_fraction`` of it.
     lost_fraction: float = 0.5
     kept_fraction: float = 0.2
+    # A mixed multi-pick: every class lost at least ``mixed_fraction`` of the median
+    # detection's area. With ``return_mixed`` the pieces are carried back over the tray and
+    # released there (outcome returned_to_tray) instead of going into the target's bin, where
+    # one of them is in the wrong one. Off by default: not yet measured on the Sec. VI-D piles.
+    return_mixed: bool = False
+    mixed_fraction: float = 0.75
 
 
 @dataclasses.dataclass
@@ -497,6 +506,10 @@ def ValidateScenario(scenario: Scenario) -> None:
                  "minimum_grip_chord", "recent_failure_radius", "centred_grip_reach"):
         if not getattr(scenario.episode.push_grasp, name) >= 0.0:
             raise UserInputError(f"episode.push_grasp.{name} must be 0 (none) or positive")
+    check = scenario.episode.bin_check
+    if not 0.0 <= check.kept_fraction <= check.lost_fraction or check.mixed_fraction < 0.0:
+        raise UserInputError("episode.bin_check: kept_fraction must be within 0 and "
+                             "lost_fraction, and mixed_fraction 0 or more")
     if scenario.episode.max_actions < 1:
         raise UserInputError("episode.max_actions must be at least 1")
     motion = scenario.motion

@@ -7,7 +7,7 @@ from pydrake.math import RigidTransform
 from perception.detections import BoundingBox, Detection
 from planning.bin_check import CheckBin, TrayView, ViewTray
 from planning.motion import TopDownGripperPose
-from planning.primitives import PlanRedirect, PrimitiveGeometry
+from planning.primitives import PlanRedirect, PlanReturnToTray, PrimitiveGeometry
 from scrapsort.scenario import BinCheckConfig, MotionConfig
 
 CLASSES = ("Cu", "CuAl")
@@ -77,3 +77,32 @@ def test_a_redirect_goes_by_way_of_home_to_the_new_bin_with_the_pads_closed_unti
     assert plan.OpeningAt(release_start - 1e-3) == 0.0  # Closed on the piece all the way,
     assert plan.OpeningAt(release_start + 1e-3) == motion.pregrasp_opening  # opened there.
     assert plan.PoseAt(plan.end_time).IsNearlyEqualTo(X_WT_home, 1e-9)
+
+
+@pytest.mark.parametrize("after, bin_", [
+    ({"Cu": 600, "CuAl": 400}, "tray"),  # Both lost 400 px, the median's 0.75 (300) and more.
+    ({"Cu": 600, "CuAl": 550}, "Cu"),  # CuAl lost 250 px: not surely a piece.
+    ({"Cu": 1000, "CuAl": 400}, "CuAl"),  # A neighbour lifted alone, as before.
+])
+def test_with_return_mixed_a_pick_that_took_every_class_goes_back_to_the_tray(after, bin_):
+    config = BinCheckConfig(return_mixed=True)
+    check = CheckBin("Cu", CLASSES, BEFORE, TrayView(after, 400.0), config)
+    assert check.bin == bin_
+    # Off (the default), a mixed multi-pick keeps its target.
+    assert CheckBin("Cu", CLASSES, BEFORE, TrayView(after, 400.0),
+                    BinCheckConfig()).bin == ("CuAl" if bin_ == "CuAl" else "Cu")
+
+
+def test_a_return_to_the_tray_releases_over_the_grasp_point():
+    motion = MotionConfig()
+    geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=TopDownGripperPose(0.3, 0.0, 0.4,
+                                                                                 0.0),
+                                 bin_centers={"Cu": (0.05, 0.40, 0.008)}, motion=motion,
+                                 gripper_speed=0.1, X_WBrushHome=RigidTransform())
+    X_WT_start = TopDownGripperPose(0.05, 0.40, 0.01 + motion.travel_height, 1.0)
+    plan = PlanReturnToTray(5.0, X_WT_start, 0.0, (0.42, -0.03), geometry)
+    assert list(plan.phases) == ["carry", "lower", "release", "return"]
+    np.testing.assert_allclose(plan.PoseAt(plan.phases["lower"][1]).translation(),
+                               [0.42, -0.03, 0.01 + motion.return_release_height], atol=1e-9)
+    assert plan.OpeningAt(plan.phases["release"][0] - 1e-3) == 0.0
+    assert plan.OpeningAt(plan.phases["release"][0] + 1e-3) == motion.pregrasp_opening

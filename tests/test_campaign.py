@@ -158,7 +158,8 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     assert a["gripper_clears"] == {"clears": 2, "pieces": 2, "pieces_into_bins": 1,
                                    "still_held": 1}
     # Three grasps checked from above the bin, one carried on to another bin (and lost).
-    assert a["bin_checks"] == {"checked": 3, "redirected": 1, "redirected_sorted": 0}
+    assert a["bin_checks"] == {"checked": 3, "redirected": 1, "redirected_sorted": 0,
+                               "returned_to_tray": 0}
     assert a["grasp_failure_causes_by_target_class"]["Cu"]["missed"] == 1
     assert a["grasp_failure_causes_by_target_class"]["Cu"]["wrong_bin"] == 1
     assert a["grasp_failure_causes_by_target_class"]["CuAl"]["missed"] == 0

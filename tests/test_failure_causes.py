@@ -214,6 +214,38 @@ def test_the_bin_check_takes_a_lifted_piece_to_its_own_bin(tmp_path):
     assert record["pieces_into_bins"] == {"scrap_000": "Cu"}
 
 
+# A Cu and a CuAl piece side by side (scrap seed 2; seeds 1 and 4 do the same, seed 3's
+# pads land on one), 7 mm either side of a grasp that squeezes them together and lifts both.
+MIXED_PAIR = {
+    "num_pieces": 2, "random_seed": 2,
+    "scrap": {"class_fractions": {"Cu": 0.5, "CuAl": 0.5}},
+    "pile": {"placements": [[0.45, -0.007, 0.0], [0.45, 0.007, 0.0]]},
+    "episode": {"script": [_Grasp(0.45, 0.0, math.pi / 2, "Cu")]},
+}
+
+
+@pytest.mark.parametrize("return_mixed", [False, True])
+def test_the_bin_check_returns_a_mixed_multi_pick_to_the_tray_when_asked(return_mixed,
+                                                                          tmp_path):
+    """From above the Cu bin both classes are seen to have lost a piece. By default the pair
+    goes into the Cu bin, one of them wrongly; with ``return_mixed`` it is released back over
+    the tray, a failed multi-pick, and both pieces stay there to be sorted."""
+    scene = _Merged(MIXED_PAIR)
+    scene["episode"]["bin_check"] = {"return_mixed": return_mixed}
+    (record,) = _Records(scene, tmp_path)
+    assert min(record["tray_area_lost"].values()) > 200  # Both classes lost a piece.
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    if not return_mixed:
+        assert record["outcome"] == Outcome.MULTI_PICK.value and record["checked_bin"] == "Cu"
+        assert record["pieces_into_bins"] == {"scrap_000": "Cu", "scrap_001": "Cu"}
+        assert summary["pieces_in_wrong_bin"] == 1
+    else:
+        assert record["outcome"] == Outcome.RETURNED_TO_TRAY.value
+        assert record["failure_cause"] == "multi_pick" and record["checked_bin"] == "tray"
+        assert record["pieces_into_bins"] == {} and record["pieces_out_of_workspace"] == []
+        assert summary["pieces_left"] == 2 and summary["pieces_in_wrong_bin"] == 0
+
+
 def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):
     """The "stuck_to_gripper" scene with the default release retries: the shake frees it."""
     (record,) = _Records(_Merged(STUCK_SCENE), tmp_path)

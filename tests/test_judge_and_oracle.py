@@ -78,6 +78,20 @@ def test_a_piece_carried_to_the_release_is_lost_there_or_sorted(after, outcome):
         assert _JudgeCarried(after, held_at_release=()).outcome == Outcome.DROPPED_IN_TRANSIT
 
 
+def test_a_pick_released_back_over_the_tray_is_a_failed_multi_pick():
+    """The bin check sent a mixed multi-pick back to the tray (return_mixed): both pieces
+    held to the release, both in the tray after it."""
+    before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
+    judgement = JudgeAction(action_type="grasp", pieces=PIECES,
+                            locations_before=["tray", "tray"], locations_after=["tray", "tray"],
+                            positions_before=before, positions_after=before + 0.1,
+                            held_after_lift=["a", "b"], approach_contact_force=0.0,
+                            collision_force=2.0, held_at_release=("a", "b"),
+                            returned_to_tray=True)
+    assert judgement.outcome == Outcome.RETURNED_TO_TRAY
+    assert judgement.failure_cause == "multi_pick" and judgement.pieces_into_bins == {}
+
+
 def test_a_piece_still_on_the_open_pads_is_stuck_even_if_it_falls_off_later():
     before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
     judgement = JudgeAction(action_type="grasp", pieces=PIECES,

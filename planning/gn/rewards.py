@@ -22,7 +22,7 @@ WRONGLY_SORTED_REWARD = -1.0
 
 _FAILED_GRASPS = (Outcome.MISSED, Outcome.COLLISION, Outcome.DROPPED_IN_TRANSIT,
                   Outcome.LOST_AT_RELEASE, Outcome.STUCK_TO_GRIPPER, Outcome.UNREACHABLE,
-                  Outcome.TIMEOUT)
+                  Outcome.TIMEOUT, Outcome.RETURNED_TO_TRAY)
 
 
 def GraspReward(outcome: Outcome, pieces_into_bins: Mapping[str, str] | None = None,
