@@ -90,17 +90,20 @@ def PlanReturnToTray(start_time: float, X_WT_start: RigidTransform, opening: flo
     builder.MoveTo(TopDownGripperPose(*xy, geometry.floor_height
                                       + motion.return_release_height, theta),
                    motion.lower_duration, "lower")
-    builder.SetOpening(motion.pregrasp_opening)
-    builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release")
-    builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
+    _ReleaseAndReturn(builder, geometry)
     return builder.Build()
 
 
 def _CarryAndRelease(builder: MotionBuilder, target_bin: str, theta: float,
                      geometry: PrimitiveGeometry) -> None:
     """The end of a grasp: carry and lower to the bin, open the pads, return home."""
-    motion = geometry.motion
     _CarryAndLower(builder, target_bin, theta, geometry)
+    _ReleaseAndReturn(builder, geometry)
+
+
+def _ReleaseAndReturn(builder: MotionBuilder, geometry: PrimitiveGeometry) -> None:
+    """From where the builder is: open the pads ("release"), then home ("return")."""
+    motion = geometry.motion
     builder.SetOpening(motion.pregrasp_opening)
     builder.Hold(geometry.CloseDuration(motion.pregrasp_opening), "release")
     builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
