@@ -221,14 +221,15 @@ class PushGraspConfig:
     # is at least this wide along the closing axis, m (grasp_mask.WideGripMask); 0 prefers
     # none. The pads' force grows with the opening they close at, so a thin pinch across a
     # wire or an edge holds weakly and drops the piece in the carry. Where no grasp left is
-    # that wide, the policy takes the best of the others.
-    minimum_grip_chord: float = 0.0
+    # that wide, the policy takes the best of the others. 6 mm with the centred grasps below:
+    # over the ten Sec. VI-D piles the pair took the fewest actions (README).
+    minimum_grip_chord: float = 0.006
     # Of the grasps left, prefer those whose piece lies on the closing axis within this
     # distance of the grasp's middle, m (grasp_mask.CentredGripMask); 0 prefers none. The
     # single-piece rule lets it lie anywhere between the open pads, up to 40 mm from the
     # middle, where one pad pushes it along the floor to the other. Where no grasp left is
     # centred so, the policy takes the best of the others.
-    centred_grip_reach: float = 0.0
+    centred_grip_reach: float = 0.010
     # Open the pads for the descent only as wide as the piece between them needs
     # (grasp_mask.FittedOpening): the reach of its heightmap cells along the closing axis plus
     # ``fitted_opening_clearance`` (m) beyond each end, at most motion.pregrasp_opening. The
@@ -265,8 +266,9 @@ class BinCheckConfig:
     # A mixed multi-pick: every class lost at least ``mixed_fraction`` of the median
     # detection's area. With ``return_mixed`` the pieces are carried back over the tray and
     # released there (outcome returned_to_tray) instead of going into the target's bin, where
-    # one of them is in the wrong one. Off by default: not yet measured on the Sec. VI-D piles.
-    return_mixed: bool = False
+    # one of them is in the wrong one. On the ten Sec. VI-D piles it turned the two mixed
+    # multi-picks of the centred grasps into returns and no piece went into a wrong bin.
+    return_mixed: bool = True
     mixed_fraction: float = 0.75
 
 

@@ -39,7 +39,7 @@ BEFORE = TrayView(class_areas={"Cu": 1000, "CuAl": 800}, median_area=400.0)
     ({"Cu": 600, "CuAl": 800}, ("Cu",), "Cu"),
     # Nothing went (a miss or a drop back into the tray): as planned.
     ({"Cu": 1000, "CuAl": 800}, (), "Cu"),
-    # Both lost a piece (a mixed multi-pick): the target is kept.
+    # Both lost a piece (a mixed multi-pick): the target is kept (without return_mixed).
     ({"Cu": 600, "CuAl": 400}, ("Cu", "CuAl"), "Cu"),
     # CuAl lost a piece but Cu lost more than the kept fraction (0.2 x 400 px): not sure
     # enough, the target is kept.
@@ -51,7 +51,8 @@ BEFORE = TrayView(class_areas={"Cu": 1000, "CuAl": 800}, median_area=400.0)
 ])
 def test_the_bin_is_the_one_class_that_lost_a_piece_when_the_target_lost_none(after, lifted,
                                                                              bin_):
-    check = CheckBin("Cu", CLASSES, BEFORE, TrayView(after, 400.0), BinCheckConfig())
+    check = CheckBin("Cu", CLASSES, BEFORE, TrayView(after, 400.0),
+                     BinCheckConfig(return_mixed=False))
     assert check.lifted_classes == lifted
     assert check.bin == bin_
     assert check.area_lost == {c: BEFORE.class_areas[c] - after.get(c, 0) for c in CLASSES}
@@ -88,9 +89,11 @@ def test_with_return_mixed_a_pick_that_took_every_class_goes_back_to_the_tray(af
     config = BinCheckConfig(return_mixed=True)
     check = CheckBin("Cu", CLASSES, BEFORE, TrayView(after, 400.0), config)
     assert check.bin == bin_
-    # Off (the default), a mixed multi-pick keeps its target.
+    assert BinCheckConfig().return_mixed  # The default.
+    # Off, a mixed multi-pick keeps its target.
     assert CheckBin("Cu", CLASSES, BEFORE, TrayView(after, 400.0),
-                    BinCheckConfig()).bin == ("CuAl" if bin_ == "CuAl" else "Cu")
+                    BinCheckConfig(return_mixed=False)).bin == ("CuAl" if bin_ == "CuAl"
+                                                                else "Cu")
 
 
 def test_a_return_to_the_tray_releases_over_the_grasp_point():

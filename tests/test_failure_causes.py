@@ -227,9 +227,10 @@ MIXED_PAIR = {
 @pytest.mark.parametrize("return_mixed", [False, True])
 def test_the_bin_check_returns_a_mixed_multi_pick_to_the_tray_when_asked(return_mixed,
                                                                           tmp_path):
-    """From above the Cu bin both classes are seen to have lost a piece. By default the pair
-    goes into the Cu bin, one of them wrongly; with ``return_mixed`` it is released back over
-    the tray, a failed multi-pick, and both pieces stay there to be sorted."""
+    """From above the Cu bin both classes are seen to have lost a piece. Without
+    ``return_mixed`` the pair goes into the Cu bin, one of them wrongly; with it (the default)
+    the pair is released back over the tray, a failed multi-pick, and both pieces stay there
+    to be sorted."""
     scene = _Merged(MIXED_PAIR)
     scene["episode"]["bin_check"] = {"return_mixed": return_mixed}
     (record,) = _Records(scene, tmp_path)

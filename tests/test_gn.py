@@ -376,12 +376,15 @@ def test_alg2_target_bin_is_the_class_the_pads_close_over_or_the_nearest():
     corner = SceneObservation([small_cu, small_cual])
     point = RectangleCenter(*small_cual[:4]) + np.array([0.011, 0.013])
     network = StubNetwork(0.9, point, theta=0.0)
-    action = PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(corner, rng)
+    # The preferences for centred and wide grips off: the grasp taken is the network's own,
+    # off the Cu piece's middle (test_grasp_mask tests the preferences).
+    own_grasp = PushGraspConfig(centred_grip_reach=0.0, minimum_grip_chord=0.0)
+    action = PushGraspPolicy(network, own_grasp, MotionConfig())(corner, rng)
     assert network.heightmaps[0].ClassAt(point) == "CuAl"
     assert isinstance(action, GraspAction) and action.target_bin == "Cu"
     # Where the pads close over no piece (only without single_piece_grasps, which refuses
     # such grasps), the class of the nearest cell that shows one.
-    anywhere = PushGraspConfig(single_piece_grasps=False)
+    anywhere = dataclasses.replace(own_grasp, single_piece_grasps=False)
     beside = cual + np.array([0.0, 0.02])
     action = PushGraspPolicy(StubNetwork(0.9, beside, theta=0.0), anywhere,
                              MotionConfig())(observation, rng)

@@ -132,16 +132,32 @@ def FingerLandingMask(heightmap: Heightmap, angles: np.ndarray, opening: float) 
         for theta in angles])
 
 
-def _PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray, opening: float,
-                      centre_reach: float | None = None
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-    """For pads open by ``opening`` across angles[k] at each cell, (R, S, S) each: how many
-    detections have at least OVERLAP_CELLS cells in the region they close over; whether one
-    of those reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it); the
-    silhouette chord of those pieces along the axis, m (their cells in the central strip
-    over the strip's cells per metre of its length); and (with ``centre_reach``, else None)
-    whether one of those has a cell in the central strip within ``centre_reach`` of the
-    grasp's middle along the axis."""
+@dataclasses.dataclass(frozen=True)
+class ClosedOver:
+    """What pads open by one opening close over, at each rotation and cell, (R, S, S) each."""
+
+    # How many detections have at least OVERLAP_CELLS cells in the region the pads close over.
+    counts: np.ndarray
+    # Whether one of those reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it).
+    central: np.ndarray
+    # The silhouette chord of those pieces along the axis, m: their cells in the central strip
+    # over the strip's cells per metre of its length.
+    chord: np.ndarray
+    # Whether one of those has a cell in the central strip within the centre reach of the
+    # grasp's middle along the axis; None where no reach was asked for.
+    centred: np.ndarray | None
+
+    @property
+    def single_piece(self) -> np.ndarray:
+        """Exactly one counted detection, and it reaches the closing axis (SinglePieceMask)."""
+        return (self.counts == 1) & self.central
+
+
+def PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray, opening: float,
+                     centre_reach: float | None = None) -> ClosedOver:
+    """What pads open by ``opening`` across angles[k] close over at each cell (ClosedOver),
+    with ``centred`` filled in when ``centre_reach`` is given. One pass over the detections
+    serves every mask below that counts pieces between the pads."""
     size = heightmap.size
     kernels = [ClosingRegionKernel(float(theta), opening, heightmap.pixel_size)
                for theta in angles]
@@ -180,7 +196,7 @@ def _PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray, opening: float,
                 near = cv2.filter2D(piece, -1, centre_kernels[rotation],
                                     borderType=cv2.BORDER_CONSTANT)
                 centred[rotation, r0:r1, c0:c1] |= counted & (near >= 0.5)
-    return counts, central, chord, centred
+    return ClosedOver(counts=counts, central=central, chord=chord, centred=centred)
 
 
 def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
@@ -189,8 +205,7 @@ def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) ->
     reaches the closing axis (a cell within CENTRAL_HALF_WIDTH of it), where the
     pads' middles meet. A piece that only reaches into the region's side is caught by the
     pads' ends and squeezed out of them."""
-    counts, central, _, _ = _PiecesClosedOver(heightmap, angles, opening)
-    return (counts == 1) & central
+    return PiecesClosedOver(heightmap, angles, opening).single_piece
 
 
 def WideGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
@@ -199,11 +214,8 @@ def WideGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
     least ``minimum_chord`` across along the closing axis, on average over the central strip
     (a top-down silhouette's width where the pads' middles meet). The pads hold a piece with
     a force that grows with the opening they close at (Modelling notes, 2F-85), so a thin
-    pinch across a wire or an edge holds weakly. The silhouette's width turned out not to
-    tell that opening on the Sec. VI-D piles (README), so the policy does not use this by
-    default."""
-    _, _, chord, _ = _PiecesClosedOver(heightmap, angles, opening)
-    return chord >= minimum_chord
+    pinch across a wire or an edge holds weakly."""
+    return PiecesClosedOver(heightmap, angles, opening).chord >= minimum_chord
 
 
 def CentredGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
@@ -213,8 +225,7 @@ def CentredGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
     lie anywhere along the axis between the open pads, up to half the opening from the
     middle; there one pad meets it long before the other and pushes it along the floor, and
     a bent piece turns out from between them."""
-    _, _, _, centred = _PiecesClosedOver(heightmap, angles, opening, reach)
-    return centred
+    return PiecesClosedOver(heightmap, angles, opening, reach).centred
 
 
 def _ClosingRegionAt(heightmap: Heightmap, theta: float, row: int, column: int,

@@ -33,14 +33,12 @@ from planning.actions import Action, GraspAction, PushAction
 from planning.gn.config import GraspNetworkConfig
 from planning.gn.grasp_mask import (
     BestAllowedGrasp,
-    CentredGripMask,
     ClassClosedOver,
     ExclusionMask,
     FingerLandingMask,
     FittedOpening,
-    SinglePieceMask,
+    PiecesClosedOver,
     WallClearMask,
-    WideGripMask,
 )
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
 from planning.gn.network import GraspPrediction, RotationAngles
@@ -132,27 +130,30 @@ class PushGraspPolicy:
         allowed &= ExclusionMask(heightmap, angles, observation.failed_grasps_on_scene,
                                  self._config.failed_grasp_exclusion_radius,
                                  self._config.failed_grasp_exclusion_angle)
-        if self._config.single_piece_grasps:
-            allowed &= SinglePieceMask(heightmap, angles, self._motion.pregrasp_opening)
-        if self._config.clear_finger_landing:
+        config = self._config
+        closed = None
+        if config.single_piece_grasps or config.centred_grip_reach > 0.0 \
+                or config.minimum_grip_chord > 0.0:
+            closed = PiecesClosedOver(heightmap, angles, self._motion.pregrasp_opening,
+                                      config.centred_grip_reach or None)
+        if config.single_piece_grasps:
+            allowed &= closed.single_piece
+        if config.clear_finger_landing:
             allowed &= FingerLandingMask(heightmap, angles, self._motion.pregrasp_opening)
-        if self._config.avoid_recent_failures > 0:
-            since = observation.action_index - self._config.avoid_recent_failures
+        if config.avoid_recent_failures > 0:
+            since = observation.action_index - config.avoid_recent_failures
             recent = tuple((x, y, theta) for index, x, y, theta in observation.failed_grasps
                            if index >= since)
             away = allowed & ExclusionMask(heightmap, angles, recent,
-                                           self._config.recent_failure_radius, np.pi / 2)
+                                           config.recent_failure_radius, np.pi / 2)
             if away.any():
                 allowed = away  # A preference: with nothing else, the failed place again.
-        if self._config.centred_grip_reach > 0.0:
-            centred = allowed & CentredGripMask(heightmap, angles,
-                                                self._motion.pregrasp_opening,
-                                                self._config.centred_grip_reach)
+        if config.centred_grip_reach > 0.0:
+            centred = allowed & closed.centred
             if centred.any():
                 allowed = centred  # A preference: an off-centre grasp still beats none.
-        if self._config.minimum_grip_chord > 0.0:
-            wide = allowed & WideGripMask(heightmap, angles, self._motion.pregrasp_opening,
-                                          self._config.minimum_grip_chord)
+        if config.minimum_grip_chord > 0.0:
+            wide = allowed & (closed.chord >= config.minimum_grip_chord)
             if wide.any():
                 allowed = wide  # A preference: a thin pinch still beats no grasp.
         return BestAllowedGrasp(prediction, allowed, heightmap, self._network.config)
