@@ -114,10 +114,12 @@ class ActionRecord:
     release_retries: int = 0
     # The look at the tray from above the bin (episode.bin_check; grasps): each class's mask
     # area lost from the tray since the grasp began, px, and the bin the pads opened over
-    # (the target's, or that of the one class that lost a piece when the target's lost none);
+    # (the target's, or that of the one class that lost a piece when the target's lost none),
+    # and the median detection's area before the grasp, px, that the check's fractions scale;
     # empty and None when no check ran.
     tray_area_lost: dict[str, int] = dataclasses.field(default_factory=dict)
     checked_bin: str | None = None
+    tray_median_area: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -32,11 +32,13 @@ class TrayView:
 class BinCheck:
     """What the check found: each class's area lost from the tray since the grasp began (px;
     negative when it grew, as when a lifted piece uncovers another), the classes that lost a
-    piece, and the bin to release over (BACK_TO_TRAY: back over the tray)."""
+    piece, the bin to release over (BACK_TO_TRAY: back over the tray), and the median
+    detection's area before the grasp (px), which the fractions of BinCheckConfig scale."""
 
     area_lost: dict[str, int]
     lifted_classes: tuple[str, ...]
     bin: str
+    median_area: float
 
 
 def ViewTray(detections: list[Detection]) -> TrayView:
@@ -67,4 +69,5 @@ def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after:
     if config.return_mixed and classes and all(
             lost[c] >= config.mixed_fraction * before.median_area for c in classes):
         chosen = BACK_TO_TRAY
-    return BinCheck(area_lost=lost, lifted_classes=lifted, bin=chosen)
+    return BinCheck(area_lost=lost, lifted_classes=lifted, bin=chosen,
+                    median_area=before.median_area)

@@ -468,6 +468,7 @@ class Planner(LeafSystem):
             release_retries=state.release_retries,
             tray_area_lost=dict(state.bin_check.area_lost) if state.bin_check else {},
             checked_bin=state.bin_check.bin if state.bin_check else None,
+            tray_median_area=state.bin_check.median_area if state.bin_check else None,
         )
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":

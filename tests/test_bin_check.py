@@ -56,6 +56,7 @@ def test_the_bin_is_the_one_class_that_lost_a_piece_when_the_target_lost_none(af
     assert check.lifted_classes == lifted
     assert check.bin == bin_
     assert check.area_lost == {c: BEFORE.class_areas[c] - after.get(c, 0) for c in CLASSES}
+    assert check.median_area == BEFORE.median_area
 
 
 def test_a_redirect_goes_by_way_of_home_to_the_new_bin_with_the_pads_closed_until_it():
