@@ -230,6 +230,11 @@ class PushGraspConfig:
     # middle, where one pad pushes it along the floor to the other. Where no grasp left is
     # centred so, the policy takes the best of the others.
     centred_grip_reach: float = 0.010
+    # Of the grasps left, prefer those whose middle lies on a piece at least this far inside
+    # its top-down silhouette's edge, m (grasp_mask.InnerGripMask); 0 prefers none. A grasp
+    # centred by the rule above may still have its closing axis graze the piece's edge, where
+    # only the pads' ends meet it. Taken before the centred preference, which it implies.
+    inner_grip_margin: float = 0.0
     # Open the pads for the descent only as wide as the piece between them needs
     # (grasp_mask.FittedOpening): the reach of its heightmap cells along the closing axis plus
     # ``fitted_opening_clearance`` (m) beyond each end, at most motion.pregrasp_opening. The
@@ -505,7 +510,8 @@ def ValidateScenario(scenario: Scenario) -> None:
         raise UserInputError("episode.push_grasp.avoid_recent_failures must be 0 (none) or "
                              "positive")
     for name in ("failed_grasp_exclusion_radius", "failed_grasp_exclusion_angle",
-                 "minimum_grip_chord", "recent_failure_radius", "centred_grip_reach"):
+                 "minimum_grip_chord", "recent_failure_radius", "centred_grip_reach",
+                 "inner_grip_margin"):
         if not getattr(scenario.episode.push_grasp, name) >= 0.0:
             raise UserInputError(f"episode.push_grasp.{name} must be 0 (none) or positive")
     check = scenario.episode.bin_check

@@ -16,12 +16,14 @@ from gn_scenes import (
 )
 
 from planning.actions import GraspAction, PushAction
+from planning.gn.config import CONFIGS
 from planning.gn.grasp_mask import (
     CentredGripMask,
     ClosingRegionKernel,
     ExclusionMask,
     FingerLandingMask,
     FittedOpening,
+    InnerGripMask,
     SinglePieceMask,
     WallClearMask,
     WideGripMask,
@@ -321,6 +323,60 @@ def test_centred_grip_mask_wants_the_piece_near_the_grasps_middle_along_the_axis
     # Within a few cells: the best, then the centred one (30 mm apart).
     assert np.linalg.norm(Grasp(0.0) - (center + [0.0, 0.03])) < 0.005
     assert np.linalg.norm(Grasp(0.012) - center) < 0.005
+
+
+def test_inner_grip_mask_wants_the_grasps_middle_inside_the_piece_by_the_margin():
+    # The Cu piece, 40 mm along world x and 8 mm wide (4 cells of 2 mm; in the heightmap its
+    # rows may round to 3 to 5 cells).
+    heightmap = HeightmapFromObservation(SceneObservation([CU_PIECE]), CLASSES, size=224,
+                                         pixel_size=0.002)
+    angles = np.array([0.0, np.pi / 2])
+    center = RectangleCenter(*CU_PIECE[:4])
+    rows, columns = np.nonzero(heightmap.instances >= 0)
+
+    def Cell(offset):
+        return tuple(np.round(heightmap.WorldToPixels([center + np.array(offset)])[0])
+                     .astype(int))
+
+    inner = InnerGripMask(heightmap, angles, 0.002)
+    assert inner.shape == (2, 224, 224) and (inner[0] == inner[1]).all()  # Any rotation.
+    assert inner[0][Cell((0.0, 0.0))]  # The middle of the piece,
+    assert inner[0][Cell((0.015, 0.0))]  # and along its length, 5 mm from its end,
+    assert not inner[0][Cell((0.0, 0.05))]  # not beside it,
+    # nor on its edge cells: the outermost rows and columns of the piece.
+    for row in (rows.min(), rows.max()):
+        assert not inner[0][row, int(np.median(columns))]
+    assert not inner[0][int(np.median(rows)), columns.min()]
+    assert inner[0].sum() < (heightmap.instances >= 0).sum()
+    # A margin wider than the piece's half width leaves nothing.
+    assert not InnerGripMask(heightmap, angles, 0.006).any()
+
+    class EdgeThenInner(StubNetwork):
+        """Best on the piece's edge row (0.95), second in its middle (0.9), both closing
+        across it; on the shipped network's 2 mm cells, where the piece has an edge."""
+
+        config = CONFIGS["default"]
+
+        def Predict(self, heightmap):
+            prediction = super().Predict(heightmap)
+            middle = np.round(heightmap.WorldToPixels([center])[0]).astype(int)
+            prediction.scores[prediction.rotation_index, middle[0], middle[1]] = 0.9
+            return prediction
+
+    edge_row = rows.min()
+    edge = heightmap.PixelsToWorld([edge_row], [int(np.median(columns))])[0]
+
+    def Grasp(margin):
+        policy = PushGraspPolicy(EdgeThenInner(0.95, edge, theta=np.pi / 2),
+                                 PushGraspConfig(inner_grip_margin=margin), MotionConfig())
+        grasp = policy(SceneObservation([CU_PIECE]), np.random.default_rng(0))
+        assert isinstance(grasp, GraspAction) and grasp.target_bin == "Cu"
+        return np.array([grasp.x, grasp.y])
+
+    assert np.linalg.norm(Grasp(0.0) - edge) < 1e-6  # No preference: the network's best.
+    middle = heightmap.PixelsToWorld(*np.round(heightmap.WorldToPixels([center]).T)
+                                     .astype(int))[0]
+    assert np.linalg.norm(Grasp(0.002) - middle) < 1e-6  # The inner one.
 
 
 def test_fitted_opening_passes_the_piece_by_the_clearance_and_no_more():

@@ -27,6 +27,9 @@ allowed:
   middles meet, meant to keep them from pinching a wire or an edge, which they hold weakly.
 - CentredGripMask: the piece lies on the closing axis near the grasp's middle, so that both
   pads meet it at once instead of one pushing it along the floor to the other.
+- InnerGripMask: the grasp's middle lies on a piece, at least a margin inside its
+  silhouette's edge, so that the closing axis crosses the piece instead of grazing its edge,
+  where the pads' ends meet it and it turns out from between them.
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
@@ -226,6 +229,21 @@ def CentredGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
     middle; there one pad meets it long before the other and pushes it along the floor, and
     a bent piece turns out from between them."""
     return PiecesClosedOver(heightmap, angles, opening, reach).centred
+
+
+def InnerGripMask(heightmap: Heightmap, angles: np.ndarray, margin: float) -> np.ndarray:
+    """(R, S, S) bool, the same at every rotation: the cell's centre lies at least ``margin``
+    inside a detection's top-down silhouette (its distance to the nearest cell of no or
+    another detection, less half a cell)."""
+    inner = np.zeros((heightmap.size, heightmap.size), bool)
+    for index in np.unique(heightmap.instances):
+        if index < 0:
+            continue
+        # Padded by a cell so that a piece at the map's edge ends there.
+        piece = np.pad(heightmap.instances == index, 1).astype(np.uint8)
+        cells = cv2.distanceTransform(piece, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+        inner |= (cells - 0.5) * heightmap.pixel_size >= margin
+    return np.broadcast_to(inner, (len(angles), *inner.shape))
 
 
 def _ClosingRegionAt(heightmap: Heightmap, theta: float, row: int, column: int,

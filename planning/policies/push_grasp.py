@@ -37,6 +37,7 @@ from planning.gn.grasp_mask import (
     ExclusionMask,
     FingerLandingMask,
     FittedOpening,
+    InnerGripMask,
     PiecesClosedOver,
     WallClearMask,
 )
@@ -121,7 +122,8 @@ class PushGraspPolicy:
         (with ``single_piece_grasps``) closes over exactly one piece and (with
         ``clear_finger_landing``) lands its fingers on free floor; of those, the ones away from
         the grasps that failed in the last ``avoid_recent_failures`` actions, if any; of those
-        the ones whose piece lies on the axis within ``centred_grip_reach`` of the grasp's
+        the ones whose middle lies ``inner_grip_margin`` inside a piece, if any; of those the
+        ones whose piece lies on the axis within ``centred_grip_reach`` of the grasp's
         middle, if any; and of those the ones whose pads close where the piece is at least
         ``minimum_grip_chord`` across, if any."""
         angles = RotationAngles(self._network.config)
@@ -148,6 +150,10 @@ class PushGraspPolicy:
                                            config.recent_failure_radius, np.pi / 2)
             if away.any():
                 allowed = away  # A preference: with nothing else, the failed place again.
+        if config.inner_grip_margin > 0.0:
+            inner = allowed & InnerGripMask(heightmap, angles, config.inner_grip_margin)
+            if inner.any():
+                allowed = inner  # A preference, as the two below.
         if config.centred_grip_reach > 0.0:
             centred = allowed & closed.centred
             if centred.any():
