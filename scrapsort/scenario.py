@@ -239,8 +239,10 @@ class PushGraspConfig:
     # (grasp_mask.FittedOpening): the reach of its heightmap cells along the closing axis plus
     # ``fitted_opening_clearance`` (m) beyond each end, at most motion.pregrasp_opening. The
     # fingers then land inside the region the single-piece rule checks, not at its ends,
-    # where a neighbour may lie. Off: always the pre-grasp opening.
-    fit_pregrasp_opening: bool = False
+    # where a neighbour may lie. Off: always the pre-grasp opening. On by default since the
+    # centred grasps: over the ten Sec. VI-D piles it took 223 actions for 184 pieces sorted,
+    # against 238 for 183 (README).
+    fit_pregrasp_opening: bool = True
     fitted_opening_clearance: float = 0.012
 
 

@@ -393,12 +393,11 @@ def test_fitted_opening_passes_the_piece_by_the_clearance_and_no_more():
     assert FittedOpening(heightmap, 0.0, row, column, 0.05, clearance=0.012) == 0.05
     # Nothing between the pads: the full opening.
     assert FittedOpening(heightmap, 0.0, row + 40, column, 0.08, clearance=0.012) == 0.08
-    # The policy passes it on with its grasp, only when asked to.
+    # The policy passes it on with its grasp (the default), and not when told not to.
     network = StubNetwork(0.95, center, theta=np.pi / 2)
     observation = SceneObservation([CU_PIECE])
     rng = np.random.default_rng(0)
-    assert PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(
-        observation, rng).opening is None
-    fitted = PushGraspPolicy(network, PushGraspConfig(fit_pregrasp_opening=True),
-                             MotionConfig())(observation, rng)
+    assert PushGraspPolicy(network, PushGraspConfig(fit_pregrasp_opening=False),
+                           MotionConfig())(observation, rng).opening is None
+    fitted = PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(observation, rng)
     assert fitted.opening < 0.05

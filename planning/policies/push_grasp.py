@@ -10,8 +10,8 @@
    of a piece. With none either (a piece in a corner, where no sweep gets behind it) the
    policy grasps if it has a grasp, else does nothing: a brush landing on a wall is knocked
    out of the pads, which would end the episode anyway.
-3. Otherwise grasp at (x, y, theta) (with ``fit_pregrasp_opening``, the pads opened only as
-   wide as the piece between them needs) and carry the piece to the bin of the class of the masks
+3. Otherwise grasp at (x, y, theta) (with ``fit_pregrasp_opening``, the default, the pads
+   opened only as wide as the piece between them needs) and carry the piece to the bin of the class of the masks
    the pads close over (the paper takes the mask under (x, y), but the network may aim at
    the floor beside a piece, whose nearest mask can be another piece's); where the closing
    region shows none, the class of the nearest heightmap cell that shows one.
@@ -21,8 +21,10 @@ open fingers clear the tray walls, which the heightmap does not show; a grasp th
 on the unchanged scene is not repeated; (``single_piece_grasps``) the pads close over
 exactly one detected piece; and (``clear_finger_landing``, off by default) the open fingers
 land on free floor, not on a piece. With none left, the policy pushes. Of the grasps left, it
-prefers (``minimum_grip_chord``) those where the piece is wide enough across the pads'
-middles not to be a thin pinch, which the pads hold weakly.
+prefers (``inner_grip_margin``, off by default) those whose middle lies inside a piece, then
+(``centred_grip_reach``) those whose piece lies on the closing axis near the middle, then
+(``minimum_grip_chord``) those where the piece is wide enough across the pads' middles not to
+be a thin pinch, which the pads hold weakly.
 """
 
 from typing import Protocol
