@@ -10,10 +10,10 @@
    of a piece. With none either (a piece in a corner, where no sweep gets behind it) the
    policy grasps if it has a grasp, else does nothing: a brush landing on a wall is knocked
    out of the pads, which would end the episode anyway.
-3. Otherwise grasp at (x, y, theta) (with ``fit_pregrasp_opening``, the default, the pads
-   opened only as wide as the piece between them needs) and carry the piece to the bin of the class of the masks
-   the pads close over (the paper takes the mask under (x, y), but the network may aim at
-   the floor beside a piece, whose nearest mask can be another piece's); where the closing
+3. Otherwise grasp at (x, y, theta) (with ``fit_pregrasp_opening``, the default, the pads opened
+   only as wide as the piece between them needs) and carry the piece to the bin of the class of
+   the masks the pads close over (the paper takes the mask under (x, y), but the network may aim
+   at the floor beside a piece, whose nearest mask can be another piece's); where the closing
    region shows none, the class of the nearest heightmap cell that shows one.
 
 "Best" in step 1 is over the grasps the station can make (planning/gn/grasp_mask.py): the
