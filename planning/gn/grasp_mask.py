@@ -239,10 +239,13 @@ def InnerGripMask(heightmap: Heightmap, angles: np.ndarray, margin: float) -> np
     for index in np.unique(heightmap.instances):
         if index < 0:
             continue
-        # Padded by a cell so that a piece at the map's edge ends there.
-        piece = np.pad(heightmap.instances == index, 1).astype(np.uint8)
+        rows, columns = np.nonzero(heightmap.instances == index)
+        r0, r1, c0, c1 = rows.min(), rows.max() + 1, columns.min(), columns.max() + 1
+        # The piece's box, padded by a ring of cells that are not the piece: the nearest such
+        # cell is never beyond the ring, and a piece at the map's edge ends there.
+        piece = np.pad(heightmap.instances[r0:r1, c0:c1] == index, 1).astype(np.uint8)
         cells = cv2.distanceTransform(piece, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
-        inner |= (cells - 0.5) * heightmap.pixel_size >= margin
+        inner[r0:r1, c0:c1] |= (cells - 0.5) * heightmap.pixel_size >= margin
     return np.broadcast_to(inner, (len(angles), *inner.shape))
 
 

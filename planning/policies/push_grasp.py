@@ -128,13 +128,13 @@ class PushGraspPolicy:
         ones whose piece lies on the axis within ``centred_grip_reach`` of the grasp's
         middle, if any; and of those the ones whose pads close where the piece is at least
         ``minimum_grip_chord`` across, if any."""
+        config = self._config
         angles = RotationAngles(self._network.config)
         allowed = WallClearMask(heightmap, angles, observation.workspace,
                                 self._motion.pregrasp_opening)
         allowed &= ExclusionMask(heightmap, angles, observation.failed_grasps_on_scene,
-                                 self._config.failed_grasp_exclusion_radius,
-                                 self._config.failed_grasp_exclusion_angle)
-        config = self._config
+                                 config.failed_grasp_exclusion_radius,
+                                 config.failed_grasp_exclusion_angle)
         closed = None
         if config.single_piece_grasps or config.centred_grip_reach > 0.0 \
                 or config.minimum_grip_chord > 0.0:
