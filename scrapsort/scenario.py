@@ -244,6 +244,14 @@ class PushGraspConfig:
     # against 238 for 183 (README).
     fit_pregrasp_opening: bool = True
     fitted_opening_clearance: float = 0.012
+    # Of the grasps left, prefer the best whose open fingers land on free floor at the opening
+    # the grasp descends with (the fitted one above, else motion.pregrasp_opening;
+    # grasp_mask.BestGraspLandingOnFloor): no cell of any detection, the grasped piece's own
+    # ends included, under either finger. The single-piece rule checks the region between
+    # pads open by the pre-grasp opening; a finger of a wide opening lands up to 18 mm beyond
+    # it, on whatever lies there. A preference, taken last: with no such grasp, the best of
+    # the others (clear_finger_landing, the mask at the pre-grasp opening, refuses them).
+    prefer_fitted_landing: bool = False
 
 
 @dataclasses.dataclass

@@ -18,10 +18,12 @@ from gn_scenes import (
 from planning.actions import GraspAction, PushAction
 from planning.gn.config import CONFIGS
 from planning.gn.grasp_mask import (
+    BestGraspLandingOnFloor,
     CentredGripMask,
     ClosingRegionKernel,
     ExclusionMask,
     FingerLandingMask,
+    FingersLandOnFloor,
     FittedOpening,
     InnerGripMask,
     SinglePieceMask,
@@ -234,6 +236,72 @@ def test_finger_landing_mask_keeps_the_fingers_off_neighbours_and_the_pieces_own
                       PushAction)
     unmasked = PushGraspPolicy(network, PushGraspConfig(), MotionConfig())(observation, rng)
     assert isinstance(unmasked, GraspAction) and unmasked.theta == np.pi / 2
+
+
+class SecondRotation(StubNetwork):
+    """The stub's grasp, and second best (0.9) the same cell closing at ``second_theta``; on
+    the default config's 2 mm cells."""
+
+    config = CONFIGS["default"]
+
+    def __init__(self, confidence, xy, theta, second_theta):
+        super().__init__(confidence, xy, theta)
+        self._second = int(round(second_theta / (np.pi / TINY.num_rotations)))
+
+    def Predict(self, heightmap):
+        prediction = super().Predict(heightmap)
+        prediction.scores[self._second, prediction.row, prediction.column] = 0.9
+        return prediction
+
+
+def test_alg2_prefers_fingers_that_land_on_free_floor_at_the_fitted_opening():
+    # The 40 x 8 mm Cu piece along x. Closing along it (theta 0), the pads open to its 40 mm
+    # and 12 mm a side, 64-72 mm, and each finger reaches 18 mm (+ a 2 mm cell) beyond its
+    # pad: to 52-56 mm from the middle. A neighbour 42-50 mm from the middle along x lies
+    # beyond the region pads 80 mm open close over (40 mm), so the single-piece rule does not
+    # see it, but under a finger. Closing across (theta pi/2), the fingers land 18-40 mm from
+    # the middle along y, on free floor.
+    center = RectangleCenter(*CU_PIECE[:4])
+    beyond_end = (351, 236, 358, 243, "Cu")
+    reach = sorted(abs(RectangleCenter(u, 236, u + 1, 243)[0] - center[0]) for u in (351, 357))
+    assert 0.041 < reach[0] and reach[1] < 0.051
+    observation = SceneObservation([CU_PIECE, beyond_end])
+    network = SecondRotation(0.95, center, theta=0.0, second_theta=np.pi / 2)
+    rng = np.random.default_rng(0)
+
+    def Theta(**config):
+        grasp = PushGraspPolicy(network, PushGraspConfig(**config), MotionConfig())(
+            observation, rng)
+        assert isinstance(grasp, GraspAction)
+        return grasp.theta
+
+    assert Theta() == 0.0  # Off by default: the network's best.
+    assert Theta(prefer_fitted_landing=True) == np.pi / 2
+    # With no allowed grasp whose fingers land clear, the best allowed one after all.
+    config = network.config
+    heightmap = HeightmapFromObservation(observation, CLASSES, size=config.heightmap_size,
+                                         pixel_size=config.pixel_size)
+    prediction = network.Predict(heightmap)
+    only_along = np.zeros_like(prediction.scores, bool)
+    only_along[0, prediction.row, prediction.column] = True
+
+    def Fitted(theta, row, column):
+        return FittedOpening(heightmap, theta, row, column, 0.08, clearance=0.012)
+
+    assert not FingersLandOnFloor(heightmap, 0.0, prediction.row, prediction.column,
+                                  Fitted(0.0, prediction.row, prediction.column))
+    assert BestGraspLandingOnFloor(prediction, only_along, heightmap, config,
+                                   Fitted) is prediction
+    assert BestGraspLandingOnFloor(prediction, np.zeros_like(only_along), heightmap, config,
+                                   Fitted) is None
+    # A neighbour 41-50 mm from the middle along y is under a finger of pads 80 mm open
+    # across the piece, not under one of the fitted opening: the mask at 80 mm refuses the
+    # grasp (test_finger_landing_mask_...), the preference takes it.
+    under_pad = (300, 273, 333, 280, "Cu")
+    across = SecondRotation(0.95, center, theta=np.pi / 2, second_theta=0.0)
+    grasp = PushGraspPolicy(across, PushGraspConfig(prefer_fitted_landing=True),
+                            MotionConfig())(SceneObservation([CU_PIECE, under_pad]), rng)
+    assert isinstance(grasp, GraspAction) and grasp.theta == np.pi / 2
 
 
 def test_wide_grip_mask_measures_the_piece_across_the_pads_middles():

@@ -35,13 +35,14 @@ ClassClosedOver names the class of the piece a grasp closes over, the bin it goe
 """
 
 import dataclasses
+from collections.abc import Callable
 
 import cv2
 import numpy as np
 
 from planning.gn.config import GraspNetworkConfig
 from planning.gn.heightmap import Heightmap
-from planning.gn.network import GraspPrediction, PredictionFromScores
+from planning.gn.network import GraspPrediction, PredictionFromScores, RotationAngles
 from planning.policies.base import WorkspaceBounds
 from planning.policies.oracle import (
     FINGER_OUTER_BEYOND_PAD,
@@ -60,6 +61,10 @@ CENTRAL_HALF_WIDTH = 0.004
 # piece is a finger on the piece: in the Sec. VI-D run two cells of a neighbour's edge there
 # were a collision.
 FINGER_LANDING_MARGIN = 0.002
+# How many of the best allowed grasps BestGraspLandingOnFloor tries, best first, for one whose
+# fingers land on free floor at the grasp's own opening (a search, not a mask: each grasp has
+# an opening of its own).
+LANDING_CANDIDATES = 4096
 
 
 def _CellCenters(heightmap: Heightmap) -> tuple[np.ndarray, np.ndarray]:
@@ -249,18 +254,24 @@ def InnerGripMask(heightmap: Heightmap, angles: np.ndarray, margin: float) -> np
     return np.broadcast_to(inner, (len(angles), *inner.shape))
 
 
-def _ClosingRegionAt(heightmap: Heightmap, theta: float, row: int, column: int,
-                     opening: float) -> tuple[tuple[int, int, int, int], np.ndarray]:
-    """The heightmap window (r0, r1, c0, c1) around cell (row, column) that pads open by
-    ``opening`` across ``theta`` reach, clipped to the map, and the bool region they close
-    over within it (ClosingRegionKernel)."""
-    kernel = ClosingRegionKernel(theta, opening, heightmap.pixel_size) > 0
+def _KernelAt(heightmap: Heightmap, kernel: np.ndarray, row: int,
+              column: int) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    """The heightmap window (r0, r1, c0, c1) that a square bool kernel centred on cell
+    (row, column) covers, clipped to the map, and the kernel's part within it."""
     half = kernel.shape[0] // 2
     size = heightmap.size
     r0, r1 = max(row - half, 0), min(row + half + 1, size)
     c0, c1 = max(column - half, 0), min(column + half + 1, size)
-    region = kernel[r0 - row + half:r1 - row + half, c0 - column + half:c1 - column + half]
-    return (r0, r1, c0, c1), region
+    return (r0, r1, c0, c1), kernel[r0 - row + half:r1 - row + half,
+                                    c0 - column + half:c1 - column + half]
+
+
+def _ClosingRegionAt(heightmap: Heightmap, theta: float, row: int, column: int,
+                     opening: float) -> tuple[tuple[int, int, int, int], np.ndarray]:
+    """The heightmap window around cell (row, column) that pads open by ``opening`` across
+    ``theta`` reach, and the bool region they close over within it (ClosingRegionKernel)."""
+    return _KernelAt(heightmap, ClosingRegionKernel(theta, opening, heightmap.pixel_size) > 0,
+                     row, column)
 
 
 def FittedOpening(heightmap: Heightmap, theta: float, row: int, column: int, opening: float,
@@ -280,6 +291,42 @@ def FittedOpening(heightmap: Heightmap, theta: float, row: int, column: int, ope
     dy = (rows + r0 - row) * heightmap.pixel_size
     reach = float(np.max(np.abs(dx * np.cos(theta) + dy * np.sin(theta))))
     return min(opening, 2.0 * (reach + heightmap.pixel_size / 2 + clearance))
+
+
+def FingersLandOnFloor(heightmap: Heightmap, theta: float, row: int, column: int,
+                       opening: float) -> bool:
+    """Whether the fingers of a grasp at cell (row, column) across ``theta``, open by
+    ``opening``, land where no cell of any detection lies under them (FingerFootprintKernel):
+    FingerLandingMask at one grasp, at an opening of its own."""
+    (r0, r1, c0, c1), footprint = _KernelAt(
+        heightmap, FingerFootprintKernel(theta, opening, heightmap.pixel_size) > 0, row, column)
+    return not (footprint & (heightmap.instances[r0:r1, c0:c1] >= 0)).any()
+
+
+def BestGraspLandingOnFloor(prediction: GraspPrediction, allowed: np.ndarray,
+                            heightmap: Heightmap, config: GraspNetworkConfig,
+                            opening_at: Callable[[float, int, int], float],
+                            candidates: int = LANDING_CANDIDATES) -> GraspPrediction | None:
+    """The prediction's best allowed grasp whose fingers, open by ``opening_at(theta, row,
+    column)`` (the opening the grasp will descend with), land on free floor
+    (FingersLandOnFloor), searched over the ``candidates`` best allowed grasps; with none of
+    them, the best allowed grasp (BestAllowedGrasp): a preference, not a mask."""
+    scores = np.where(allowed, prediction.scores, -np.inf).ravel()
+    count = min(candidates, int(np.count_nonzero(allowed)))
+    if count == 0:
+        return None
+    best = np.argpartition(-scores, count - 1)[:count]
+    best = best[np.lexsort((best, -scores[best]))]  # By score, ties as np.argmax takes them.
+    angles = RotationAngles(config)
+    for index in best:
+        rotation, row, column = np.unravel_index(int(index), allowed.shape)
+        theta = float(angles[rotation])
+        if FingersLandOnFloor(heightmap, theta, int(row), int(column),
+                              opening_at(theta, int(row), int(column))):
+            only = np.zeros_like(allowed)
+            only[rotation, row, column] = True
+            return BestAllowedGrasp(prediction, only, heightmap, config)
+    return BestAllowedGrasp(prediction, allowed, heightmap, config)
 
 
 def ClassClosedOver(heightmap: Heightmap, theta: float, row: int, column: int,

@@ -27,6 +27,7 @@ prefers (``inner_grip_margin``, off by default) those whose middle lies inside a
 be a thin pinch, which the pads hold weakly.
 """
 
+import functools
 from typing import Protocol
 
 import numpy as np
@@ -35,6 +36,7 @@ from planning.actions import Action, GraspAction, PushAction
 from planning.gn.config import GraspNetworkConfig
 from planning.gn.grasp_mask import (
     BestAllowedGrasp,
+    BestGraspLandingOnFloor,
     ClassClosedOver,
     ExclusionMask,
     FingerLandingMask,
@@ -111,12 +113,19 @@ class PushGraspPolicy:
             target_bin = nearest.detection.piece_class
         opening = None
         if self._config.fit_pregrasp_opening:
-            opening = FittedOpening(heightmap, prediction.theta, prediction.row,
-                                    prediction.column, self._motion.pregrasp_opening,
-                                    self._config.fitted_opening_clearance)
+            opening = self.Opening(heightmap, prediction.theta, prediction.row,
+                                   prediction.column)
         return GraspAction(x=prediction.x, y=prediction.y, theta=prediction.theta,
                            target_bin=target_bin, confidence=prediction.confidence,
                            opening=opening)
+
+    def Opening(self, heightmap: Heightmap, theta: float, row: int, column: int) -> float:
+        """The pads' opening for the descent of a grasp at (row, column) across ``theta``:
+        fitted to the piece between them (``fit_pregrasp_opening``), else the pre-grasp one."""
+        if not self._config.fit_pregrasp_opening:
+            return self._motion.pregrasp_opening
+        return FittedOpening(heightmap, theta, row, column, self._motion.pregrasp_opening,
+                             self._config.fitted_opening_clearance)
 
     def BestGrasp(self, prediction: GraspPrediction, heightmap: Heightmap,
                   observation: Observation) -> GraspPrediction | None:
@@ -126,8 +135,10 @@ class PushGraspPolicy:
         the grasps that failed in the last ``avoid_recent_failures`` actions, if any; of those
         the ones whose middle lies ``inner_grip_margin`` inside a piece, if any; of those the
         ones whose piece lies on the axis within ``centred_grip_reach`` of the grasp's
-        middle, if any; and of those the ones whose pads close where the piece is at least
-        ``minimum_grip_chord`` across, if any."""
+        middle, if any; of those the ones whose pads close where the piece is at least
+        ``minimum_grip_chord`` across, if any; and (``prefer_fitted_landing``) the best of
+        those whose fingers land on free floor at the opening the grasp descends with, if
+        any."""
         config = self._config
         angles = RotationAngles(self._network.config)
         allowed = WallClearMask(heightmap, angles, observation.workspace,
@@ -164,6 +175,9 @@ class PushGraspPolicy:
             wide = allowed & (closed.chord >= config.minimum_grip_chord)
             if wide.any():
                 allowed = wide  # A preference: a thin pinch still beats no grasp.
+        if config.prefer_fitted_landing:
+            return BestGraspLandingOnFloor(prediction, allowed, heightmap, self._network.config,
+                                           functools.partial(self.Opening, heightmap))
         return BestAllowedGrasp(prediction, allowed, heightmap, self._network.config)
 
     def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
