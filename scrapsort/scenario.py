@@ -252,6 +252,11 @@ class PushGraspConfig:
     # it, on whatever lies there. A preference, taken last: with no such grasp, the best of
     # the others (clear_finger_landing, the mask at the pre-grasp opening, refuses them).
     prefer_fitted_landing: bool = False
+    # With fit_pregrasp_opening: a grasp whose fingers, open by the pre-grasp opening, would
+    # land on a tray wall is allowed when they clear it open by the grasp's fitted opening
+    # (grasp_mask.FittedWallClearMask), as the grasp descends. A piece by a wall or in a corner
+    # can then be closed on across, rather than at its end by one pad.
+    walls_at_fitted_opening: bool = False
 
 
 @dataclasses.dataclass

@@ -304,6 +304,32 @@ def test_alg2_prefers_fingers_that_land_on_free_floor_at_the_fitted_opening():
     assert isinstance(grasp, GraspAction) and grasp.theta == np.pi / 2
 
 
+def test_alg2_closes_across_a_piece_by_a_wall_at_the_fitted_opening():
+    # A 40 x 8 mm Cu piece along y, its middle 47 mm from the +x wall's inner face
+    # (x = 0.675). Closing across it (along x), fingers 80 mm open reach 58 mm from the middle:
+    # onto the wall (test_wall_clear_mask_...: the limit is x = 0.614). Opened to the piece's
+    # 8 mm and 12 mm a side, about 36 mm, they reach 36 mm: clear of it.
+    by_wall = (462, 224, 469, 257, "Cu")
+    center = RectangleCenter(*by_wall[:4])
+    assert 0.625 < center[0] < 0.63
+    observation = SceneObservation([by_wall])
+    network = SecondRotation(0.95, center, theta=0.0, second_theta=np.pi / 2)
+    rng = np.random.default_rng(0)
+
+    def Grasp(**config):
+        grasp = PushGraspPolicy(network, PushGraspConfig(**config), MotionConfig())(
+            observation, rng)
+        assert isinstance(grasp, GraspAction)
+        return grasp
+
+    # Off by default: the network's second choice, along the piece.
+    assert Grasp().theta == np.pi / 2
+    across = Grasp(walls_at_fitted_opening=True)
+    assert across.theta == 0.0 and across.opening < 0.04
+    # The fitted opening is what clears the wall: without it the option changes nothing.
+    assert Grasp(walls_at_fitted_opening=True, fit_pregrasp_opening=False).theta == np.pi / 2
+
+
 def test_wide_grip_mask_measures_the_piece_across_the_pads_middles():
     # The Cu piece is 40 mm long along world x and 8 mm wide. Pads closing along x (theta 0)
     # close on its length, along y (theta pi/2) across its width.

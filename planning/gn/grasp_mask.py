@@ -2,13 +2,15 @@
 
 The heightmap covers the tray's floor only, so the network cannot see the walls; and a grasp
 that failed without moving anything fails again on the unchanged scene (the simulation is
-deterministic, the network does not learn during an episode). Six masks, True where
+deterministic, the network does not learn during an episode). The masks, True where
 allowed:
 
 - WallClearMask: the open fingers' footprint (their outer faces along the closing axis, the
   pads' length across) stays ``oracle.WALL_CLEARANCE`` inside the tray's inner walls
   (``oracle.FingersClearWalls``, which the oracle and the engineered baseline use too). A
   finger that lands on a wall top stops the descent and the closing: a collision.
+- FittedWallClearMask: the same at each grasp's fitted opening (FittedOpening), for the grasps
+  near a wall that the pre-grasp opening's fingers would land on it.
 - ExclusionMask: cells within ``radius`` of a failed grasp at rotations within ``angle`` of
   its direction (modulo pi: the pads are interchangeable).
 - SinglePieceMask: the region the pads close over (the opening between them, a pad's length
@@ -30,6 +32,9 @@ allowed:
 - InnerGripMask: the grasp's middle lies on a piece, at least a margin inside its
   silhouette's edge, so that the closing axis crosses the piece instead of grazing its edge,
   where the pads' ends meet it and it turns out from between them.
+
+BestGraspLandingOnFloor is FingerLandingMask as a preference at each grasp's own opening: the
+best allowed grasp whose fingers, open as the grasp will descend, land on free floor.
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
 """
@@ -82,6 +87,26 @@ def WallClearMask(heightmap: Heightmap, angles: np.ndarray, workspace: Workspace
     cells = np.stack(np.broadcast_arrays(x, y), axis=-1)
     return np.stack([FingersClearWalls(cells, float(theta), opening, workspace)
                      for theta in angles])
+
+
+def FittedWallClearMask(heightmap: Heightmap, angles: np.ndarray, workspace: WorkspaceBounds,
+                        opening: float, clearance: float, candidates: np.ndarray) -> np.ndarray:
+    """(R, S, S) bool: of the ``candidates`` (R, S, S), the grasps whose fingers clear the walls
+    open by the grasp's own FittedOpening (``opening`` and ``clearance`` as there), not by
+    ``opening``; False elsewhere. A piece near a wall can be reached by fingers opened only as
+    wide as it needs where the pre-grasp opening would land a finger on the wall. Each
+    candidate is checked on its own, so pass only those that WallClearMask at ``opening``
+    refuses and the other masks allow."""
+    clear = np.zeros(candidates.shape, bool)
+    narrowest = 2.0 * (heightmap.pixel_size / 2 + clearance)  # FittedOpening's least.
+    x, y = _CellCenters(heightmap)
+    for rotation, row, column in np.argwhere(
+            candidates & WallClearMask(heightmap, angles, workspace, narrowest)):
+        theta = float(angles[rotation])
+        fitted = FittedOpening(heightmap, theta, row, column, opening, clearance)
+        clear[rotation, row, column] = FingersClearWalls(
+            np.array([x[0, column], y[row, 0]]), theta, fitted, workspace)
+    return clear
 
 
 def ExclusionMask(heightmap: Heightmap, angles: np.ndarray,

@@ -41,6 +41,7 @@ from planning.gn.grasp_mask import (
     ExclusionMask,
     FingerLandingMask,
     FittedOpening,
+    FittedWallClearMask,
     InnerGripMask,
     PiecesClosedOver,
     WallClearMask,
@@ -129,7 +130,8 @@ class PushGraspPolicy:
 
     def BestGrasp(self, prediction: GraspPrediction, heightmap: Heightmap,
                   observation: Observation) -> GraspPrediction | None:
-        """The network's best grasp that clears the walls, has not failed on this scene,
+        """The network's best grasp that clears the walls (with ``walls_at_fitted_opening``,
+        open by its fitted opening), has not failed on this scene,
         (with ``single_piece_grasps``) closes over exactly one piece and (with
         ``clear_finger_landing``) lands its fingers on free floor; of those, the ones away from
         the grasps that failed in the last ``avoid_recent_failures`` actions, if any; of those
@@ -141,11 +143,9 @@ class PushGraspPolicy:
         any."""
         config = self._config
         angles = RotationAngles(self._network.config)
-        allowed = WallClearMask(heightmap, angles, observation.workspace,
-                                self._motion.pregrasp_opening)
-        allowed &= ExclusionMask(heightmap, angles, observation.failed_grasps_on_scene,
-                                 config.failed_grasp_exclusion_radius,
-                                 config.failed_grasp_exclusion_angle)
+        allowed = ExclusionMask(heightmap, angles, observation.failed_grasps_on_scene,
+                                config.failed_grasp_exclusion_radius,
+                                config.failed_grasp_exclusion_angle)
         closed = None
         if config.single_piece_grasps or config.centred_grip_reach > 0.0 \
                 or config.minimum_grip_chord > 0.0:
@@ -155,6 +155,13 @@ class PushGraspPolicy:
             allowed &= closed.single_piece
         if config.clear_finger_landing:
             allowed &= FingerLandingMask(heightmap, angles, self._motion.pregrasp_opening)
+        walls = WallClearMask(heightmap, angles, observation.workspace,
+                              self._motion.pregrasp_opening)
+        if config.fit_pregrasp_opening and config.walls_at_fitted_opening:
+            walls |= FittedWallClearMask(heightmap, angles, observation.workspace,
+                                         self._motion.pregrasp_opening,
+                                         config.fitted_opening_clearance, allowed & ~walls)
+        allowed &= walls
         if config.avoid_recent_failures > 0:
             since = observation.action_index - config.avoid_recent_failures
             recent = tuple((x, y, theta) for index, x, y, theta in observation.failed_grasps
