@@ -100,12 +100,16 @@ def FittedWallClearMask(heightmap: Heightmap, angles: np.ndarray, workspace: Wor
     clear = np.zeros(candidates.shape, bool)
     narrowest = 2.0 * (heightmap.pixel_size / 2 + clearance)  # FittedOpening's least.
     x, y = _CellCenters(heightmap)
-    for rotation, row, column in np.argwhere(
-            candidates & WallClearMask(heightmap, angles, workspace, narrowest)):
-        theta = float(angles[rotation])
-        fitted = FittedOpening(heightmap, theta, row, column, opening, clearance)
-        clear[rotation, row, column] = FingersClearWalls(
-            np.array([x[0, column], y[row, 0]]), theta, fitted, workspace)
+    for rotation, theta in enumerate(angles):
+        cells = np.argwhere(candidates[rotation]
+                            & WallClearMask(heightmap, theta[None], workspace, narrowest)[0])
+        if len(cells) == 0:
+            continue
+        fitter = OpeningFitter(heightmap, float(theta), opening, clearance)
+        fitted = np.array([fitter(row, column) for row, column in cells])
+        clear[rotation, cells[:, 0], cells[:, 1]] = FingersClearWalls(
+            np.stack([x[0, cells[:, 1]], y[cells[:, 0], 0]], axis=-1), float(theta), fitted,
+            workspace)
     return clear
 
 
@@ -299,6 +303,30 @@ def _ClosingRegionAt(heightmap: Heightmap, theta: float, row: int, column: int,
                      row, column)
 
 
+class OpeningFitter:
+    """FittedOpening for many cells at one angle: the closing region's kernel and its cells'
+    distances along the closing axis are computed once."""
+
+    def __init__(self, heightmap: Heightmap, theta: float, opening: float, clearance: float):
+        self._heightmap, self._opening, self._clearance = heightmap, opening, clearance
+        self._kernel = ClosingRegionKernel(theta, opening, heightmap.pixel_size) > 0
+        half = self._kernel.shape[0] // 2
+        offsets = (np.arange(self._kernel.shape[0]) - half) * heightmap.pixel_size
+        # The same arithmetic as cell by cell: dx cos + dy sin, columns along x.
+        self._along = np.abs(offsets[None, :] * np.cos(theta) + offsets[:, None] * np.sin(theta))
+
+    def __call__(self, row: int, column: int) -> float:
+        heightmap = self._heightmap
+        (r0, r1, c0, c1), region = _KernelAt(heightmap, self._kernel, row, column)
+        half = self._kernel.shape[0] // 2
+        along = self._along[r0 - row + half:r1 - row + half, c0 - column + half:c1 - column + half]
+        cells = region & (heightmap.instances[r0:r1, c0:c1] >= 0)
+        if not cells.any():
+            return self._opening
+        reach = float(np.max(along[cells]))
+        return min(self._opening, 2.0 * (reach + heightmap.pixel_size / 2 + self._clearance))
+
+
 def FittedOpening(heightmap: Heightmap, theta: float, row: int, column: int, opening: float,
                   clearance: float) -> float:
     """The pads' opening for a grasp at cell (row, column) across ``theta``: wide enough to
@@ -308,14 +336,7 @@ def FittedOpening(heightmap: Heightmap, theta: float, row: int, column: int, ope
     Narrower fingers land nearer the piece, inside that region, instead of at its ends, where
     a neighbour may lie (the Sec. VI-D collisions: a finger on a piece of the pile).
     """
-    (r0, r1, c0, c1), region = _ClosingRegionAt(heightmap, theta, row, column, opening)
-    rows, columns = np.nonzero(region & (heightmap.instances[r0:r1, c0:c1] >= 0))
-    if len(rows) == 0:
-        return opening
-    dx = (columns + c0 - column) * heightmap.pixel_size
-    dy = (rows + r0 - row) * heightmap.pixel_size
-    reach = float(np.max(np.abs(dx * np.cos(theta) + dy * np.sin(theta))))
-    return min(opening, 2.0 * (reach + heightmap.pixel_size / 2 + clearance))
+    return OpeningFitter(heightmap, theta, opening, clearance)(row, column)
 
 
 def FingersLandOnFloor(heightmap: Heightmap, theta: float, row: int, column: int,
