@@ -26,6 +26,7 @@ from perception.camera_geometry import CameraModel
 from perception.ground_truth import GroundTruthDetector
 from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
 from perception.predictor_system import PredictorDetector
+from planning.bin_check import TrayPixels
 from planning.differential_ik import MakeControlPlant, MakeDifferentialIk, TcpPose
 from planning.gn.checkpoint import SHIPPED_CHECKPOINT as GN_SHIPPED_CHECKPOINT
 from planning.gn.checkpoint import LoadCheckpoint
@@ -197,7 +198,8 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
                 tcp_body_index=int(tcp_frame.body().index()),
                 X_BT=tcp_frame.GetFixedPoseInBodyFrame(),
                 regions=WorkspaceRegionsFromScenario(scenario), geometry=geometry,
-                episode=scenario.episode, initial_settle_time=scenario.pile.settle_time),
+                episode=scenario.episode, initial_settle_time=scenario.pile.settle_time,
+                tray_pixels=TrayPixels(camera, workspace)),
     )
     for port in ("body_poses", "body_spatial_velocities", "contact_results"):
         builder.Connect(station.GetOutputPort(port), planner.GetInputPort(port))

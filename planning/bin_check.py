@@ -12,7 +12,9 @@ import dataclasses
 
 import numpy as np
 
+from perception.camera_geometry import CameraModel
 from perception.detections import Detection
+from planning.policies.base import WorkspaceBounds
 from scrapsort.scenario import BinCheckConfig
 
 # BinCheck.bin for pieces to be released back over the tray (a mixed multi-pick).
@@ -41,14 +43,35 @@ class BinCheck:
     median_area: float
 
 
-def ViewTray(detections: list[Detection]) -> TrayView:
-    """The class areas and the median detection area of ``detections``."""
+def TrayPixels(camera: CameraModel, workspace: WorkspaceBounds) -> np.ndarray:
+    """(H, W) bool: the pixels whose line of sight meets the tray floor's plane inside the
+    tray's inner square, where the check looks.
+
+    Pieces that left the tray can lie in the camera's view on the table beside it, and the
+    arm over a bin hides some of them: counted, they would seem lifted by the grasp.
+    """
+    info = camera.intrinsics
+    v, u = np.mgrid[0:info.height(), 0:info.width()]
+    p_WC = camera.X_WC.translation()
+    # Each pixel's ray at unit depth along the optical axis, then on to the floor's plane.
+    p_W1 = camera.PixelsToWorld(u.ravel(), v.ravel(), np.ones(u.size))
+    depth = (workspace.floor_height - p_WC[2]) / (p_W1[:, 2] - p_WC[2])
+    p_WFloor = p_WC[:2] + depth[:, None] * (p_W1[:, :2] - p_WC[:2])
+    return workspace.Contains(p_WFloor).reshape(u.shape) & (depth > 0).reshape(u.shape)
+
+
+def ViewTray(detections: list[Detection], tray_pixels: np.ndarray | None = None) -> TrayView:
+    """The class areas and the median detection area of ``detections``, counting only their
+    pixels in ``tray_pixels`` (TrayPixels) when given, and only the detections with any there.
+    """
+    masks = [(detection.piece_class, detection.mask if tray_pixels is None
+              else detection.mask & tray_pixels) for detection in detections]
+    masks = [(piece_class, mask) for piece_class, mask in masks if mask.any()]
     areas: dict[str, int] = {}
-    for piece_class in sorted({detection.piece_class for detection in detections}):
-        union = np.logical_or.reduce([detection.mask for detection in detections
-                                      if detection.piece_class == piece_class])
+    for piece_class in sorted({piece_class for piece_class, _ in masks}):
+        union = np.logical_or.reduce([mask for c, mask in masks if c == piece_class])
         areas[piece_class] = int(union.sum())
-    median = float(np.median([d.area for d in detections])) if detections else 0.0
+    median = float(np.median([mask.sum() for _, mask in masks])) if masks else 0.0
     return TrayView(class_areas=areas, median_area=median)
 
 

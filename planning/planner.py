@@ -152,8 +152,11 @@ class Planner(LeafSystem):
                  wall_geometry_bodies: dict, brush_body_index: int,
                  tcp_body_index: int, X_BT: RigidTransform,
                  regions: WorkspaceRegions, geometry: PrimitiveGeometry, episode: EpisodeConfig,
-                 initial_settle_time: float):
+                 initial_settle_time: float, tray_pixels: np.ndarray | None = None):
         super().__init__()
+        # The image pixels over the tray floor (bin_check.TrayPixels), where the bin check
+        # looks; None: the whole image.
+        self._tray_pixels = tray_pixels
         self._pieces = list(pieces)
         self._finger_geometries = set(finger_geometries)
         # What the fingers' contacts are read against, by geometry: the pieces, and the tray
@@ -282,7 +285,7 @@ class Planner(LeafSystem):
         if (state.tray_before is not None and state.bin_check is None and carry is not None
                 and time >= carry[1]):
             check = CheckBin(state.action.target_bin, self._classes, state.tray_before,
-                             ViewTray(self._detections.Eval(context)),
+                             ViewTray(self._detections.Eval(context), self._tray_pixels),
                              self._episode.bin_check)
             updates["bin_check"] = check
             if check.bin != state.action.target_bin:
@@ -370,7 +373,7 @@ class Planner(LeafSystem):
         if isinstance(action, GraspAction):
             plan = PlanGrasp(action, time, state.X_WT_hold, self._geometry)
             if self._episode.bin_check.enabled and self._detections.HasValue(context):
-                tray_before = ViewTray(self._detections.Eval(context))
+                tray_before = ViewTray(self._detections.Eval(context), self._tray_pixels)
         else:
             X_WBrush = poses[self._brush_body_index]
             if X_WBrush.rotation().matrix()[2, 2] < BRUSH_STANDING_COSINE:

@@ -4,11 +4,14 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
+from diagrams.station import CameraIntrinsics, StationLayoutFromScenario
+from perception.camera_geometry import CameraModel
 from perception.detections import BoundingBox, Detection
-from planning.bin_check import CheckBin, TrayView, ViewTray
+from planning.bin_check import BACK_TO_TRAY, CheckBin, TrayPixels, TrayView, ViewTray
 from planning.motion import TopDownGripperPose
+from planning.policies.base import WorkspaceBounds
 from planning.primitives import PlanRedirect, PlanReturnToTray, PrimitiveGeometry
-from scrapsort.scenario import BinCheckConfig, MotionConfig
+from scrapsort.scenario import BinCheckConfig, LoadScenario, MotionConfig
 
 CLASSES = ("Cu", "CuAl")
 
@@ -27,6 +30,54 @@ def test_a_class_area_is_the_union_of_its_masks():
     assert view.class_areas == {"Cu": 150, "CuAl": 60}
     assert view.median_area == 100.0
     assert ViewTray([]) == TrayView(class_areas={}, median_area=0.0)
+
+
+def test_only_the_pixels_over_the_tray_count():
+    # Rows 30-39 of the image are beside the tray: a Cu piece lying there (100 px) and the
+    # part of a CuAl piece reaching over the tray's wall (20 of its 60 px).
+    tray = np.zeros((40, 40), bool)
+    tray[:30] = True
+    beside = _Detection("Cu", slice(30, 40), slice(0, 10))
+    view = ViewTray([_Detection("Cu", slice(0, 10), slice(0, 10)), beside,
+                     _Detection("CuAl", slice(26, 32), slice(0, 10))], tray)
+    assert view.class_areas == {"Cu": 100, "CuAl": 40}
+    assert view.median_area == 70.0  # Of the two detections over the tray.
+    # The seed 6 episode of 2026-12-21: a CuAl piece lifted as aimed, and a Cu piece beside
+    # the tray hidden by the arm over the bin. Counted, it looked like a mixed multi-pick.
+    inside = _Detection("CuAl", slice(0, 10), slice(10, 20))
+    config = BinCheckConfig(return_mixed=True)
+
+    def Bin(pixels):
+        return CheckBin("CuAl", CLASSES, ViewTray([beside, inside], pixels),
+                        ViewTray([], pixels), config).bin
+
+    assert Bin(None) == BACK_TO_TRAY
+    assert Bin(tray) == "CuAl"
+
+
+def test_the_tray_pixels_are_the_tray_floor_seen_by_the_camera():
+    scenario = LoadScenario(name_or_file="default")
+    layout = StationLayoutFromScenario(scenario)
+    camera = CameraModel(intrinsics=CameraIntrinsics(scenario), X_WC=layout.X_WCamera)
+    workspace = WorkspaceBounds(center=tuple(scenario.tray.center),
+                                half_width=scenario.tray.inner_width / 2,
+                                floor_height=layout.tray_floor_height)
+    pixels = TrayPixels(camera, workspace)
+    assert pixels.shape == (camera.intrinsics.height(), camera.intrinsics.width())
+
+    def Seen(x, y):
+        u, v = np.round(camera.WorldToPixels(np.array([[x, y, workspace.floor_height]]))[0])
+        return bool(pixels[int(v), int(u)])
+
+    x0, y0 = workspace.center
+    inner = workspace.half_width
+    assert Seen(x0, y0)
+    for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        assert Seen(x0 + dx * (inner - 0.005), y0 + dy * (inner - 0.005))
+        assert not Seen(x0 + dx * (inner + 0.005), y0 + dy * (inner + 0.005))
+    # About the tray's inner square in pixels, at 1.2 mm a pixel.
+    pixel = camera.MetersPerPixelAt(camera.X_WC.translation()[2] - workspace.floor_height)
+    assert pixels.sum() == pytest.approx((2 * inner / pixel) ** 2, rel=0.02)
 
 
 BEFORE = TrayView(class_areas={"Cu": 1000, "CuAl": 800}, median_area=400.0)
