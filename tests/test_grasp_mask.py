@@ -275,7 +275,7 @@ def test_alg2_prefers_fingers_that_land_on_free_floor_at_the_fitted_opening():
         assert isinstance(grasp, GraspAction)
         return grasp.theta
 
-    assert Theta() == 0.0  # Off by default: the network's best.
+    assert Theta(prefer_fitted_landing=False) == 0.0  # Off: the network's best.
     assert Theta(prefer_fitted_landing=True) == np.pi / 2
     # With no allowed grasp whose fingers land clear, the best allowed one after all.
     config = network.config
@@ -322,8 +322,8 @@ def test_alg2_closes_across_a_piece_by_a_wall_at_the_fitted_opening():
         assert isinstance(grasp, GraspAction)
         return grasp
 
-    # Off by default: the network's second choice, along the piece.
-    assert Grasp().theta == np.pi / 2
+    # Off: the network's second choice, along the piece.
+    assert Grasp(walls_at_fitted_opening=False).theta == np.pi / 2
     across = Grasp(walls_at_fitted_opening=True)
     assert across.theta == 0.0 and across.opening < 0.04
     # The fitted opening is what clears the wall: without it the option changes nothing.
