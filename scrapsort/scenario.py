@@ -251,11 +251,15 @@ class PushGraspConfig:
     # pads open by the pre-grasp opening; a finger of a wide opening lands up to 18 mm beyond
     # it, on whatever lies there. A preference, taken last: with no such grasp, the best of
     # the others (clear_finger_landing, the mask at the pre-grasp opening, refuses them).
+    # Off by default: with walls_at_fitted_opening, over the ten Sec. VI-D piles, collisions
+    # went 13 -> 2 but misses 7 -> 18, and 178 pieces were sorted in 229 actions against 188
+    # in 234 (README).
     prefer_fitted_landing: bool = False
     # With fit_pregrasp_opening: a grasp whose fingers, open by the pre-grasp opening, would
     # land on a tray wall is allowed when they clear it open by the grasp's fitted opening
     # (grasp_mask.FittedWallClearMask), as the grasp descends. A piece by a wall or in a corner
-    # can then be closed on across, rather than at its end by one pad.
+    # can then be closed on across, rather than at its end by one pad. Off by default (measured
+    # only together with prefer_fitted_landing).
     walls_at_fitted_opening: bool = False
 
 
