@@ -238,6 +238,13 @@ def test_finger_landing_mask_keeps_the_fingers_off_neighbours_and_the_pieces_own
     assert isinstance(unmasked, GraspAction) and unmasked.theta == np.pi / 2
 
 
+def _PolicyGrasp(network, observation, rng, **config) -> GraspAction:
+    """The policy's action with PushGraspConfig(**config), which must be a grasp."""
+    grasp = PushGraspPolicy(network, PushGraspConfig(**config), MotionConfig())(observation, rng)
+    assert isinstance(grasp, GraspAction)
+    return grasp
+
+
 class SecondRotation(StubNetwork):
     """The stub's grasp, and second best (0.9) the same cell closing at ``second_theta``; on
     the default config's 2 mm cells."""
@@ -270,10 +277,7 @@ def test_alg2_prefers_fingers_that_land_on_free_floor_at_the_fitted_opening():
     rng = np.random.default_rng(0)
 
     def Theta(**config):
-        grasp = PushGraspPolicy(network, PushGraspConfig(**config), MotionConfig())(
-            observation, rng)
-        assert isinstance(grasp, GraspAction)
-        return grasp.theta
+        return _PolicyGrasp(network, observation, rng, **config).theta
 
     assert Theta(prefer_fitted_landing=False) == 0.0  # Off: the network's best.
     assert Theta(prefer_fitted_landing=True) == np.pi / 2
@@ -317,10 +321,7 @@ def test_alg2_closes_across_a_piece_by_a_wall_at_the_fitted_opening():
     rng = np.random.default_rng(0)
 
     def Grasp(**config):
-        grasp = PushGraspPolicy(network, PushGraspConfig(**config), MotionConfig())(
-            observation, rng)
-        assert isinstance(grasp, GraspAction)
-        return grasp
+        return _PolicyGrasp(network, observation, rng, **config)
 
     # Off: the network's second choice, along the piece.
     assert Grasp(walls_at_fitted_opening=False).theta == np.pi / 2

@@ -285,8 +285,8 @@ def InnerGripMask(heightmap: Heightmap, angles: np.ndarray, margin: float) -> np
 
 def _KernelAt(heightmap: Heightmap, kernel: np.ndarray, row: int,
               column: int) -> tuple[tuple[int, int, int, int], np.ndarray]:
-    """The heightmap window (r0, r1, c0, c1) that a square bool kernel centred on cell
-    (row, column) covers, clipped to the map, and the kernel's part within it."""
+    """The heightmap window (r0, r1, c0, c1) that a square kernel (of any values) centred on
+    cell (row, column) covers, clipped to the map, and the kernel's part within it."""
     half = kernel.shape[0] // 2
     size = heightmap.size
     r0, r1 = max(row - half, 0), min(row + half + 1, size)
@@ -318,8 +318,7 @@ class OpeningFitter:
     def __call__(self, row: int, column: int) -> float:
         heightmap = self._heightmap
         (r0, r1, c0, c1), region = _KernelAt(heightmap, self._kernel, row, column)
-        half = self._kernel.shape[0] // 2
-        along = self._along[r0 - row + half:r1 - row + half, c0 - column + half:c1 - column + half]
+        _, along = _KernelAt(heightmap, self._along, row, column)
         cells = region & (heightmap.instances[r0:r1, c0:c1] >= 0)
         if not cells.any():
             return self._opening
