@@ -16,11 +16,21 @@ from perception.datasets.coco import (
     ValidationCount,
 )
 from perception.datasets.generate import GenerateDataset
+from perception.detections import BoundingBox, Detection
 from perception.evaluation.matching import MatchImage
-from perception.maskrcnn.checkpoint import CheckpointError, LoadCheckpoint, SaveCheckpoint
-from perception.maskrcnn.config import CONFIGS
-from perception.maskrcnn.model import BuildMaskRcnn
-from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
+from perception.maskrcnn.checkpoint import (
+    CheckpointError,
+    LoadCheckpoint,
+    ReadCheckpoint,
+    SaveCheckpoint,
+)
+from perception.maskrcnn.config import CONFIGS, WORKSPACE_CROP
+from perception.maskrcnn.model import BuildMaskRcnn, Mapping, ToInput, TrayWhiteBalanceGains
+from perception.maskrcnn.predictor import (
+    MaskRcnnPredictor,
+    ShippedCheckpoint,
+    SuppressOverlaps,
+)
 from perception.maskrcnn.train import TrainMaskRcnn
 from scrapsort.cli import main
 from scrapsort.scenario import LoadScenario
@@ -230,3 +240,73 @@ def test_half_precision_checkpoint_predicts_like_the_full_one(trained, dataset, 
         assert (x.mask ^ y.mask).sum() <= 0.05 * max(1, x.mask.sum())
     assert json.loads((out / "training.json").read_text())["classes"] == ["Cu", "CuAl"]
     assert np.isfinite([d.score for d in a]).all()
+
+
+def _FloorColour(rgb: np.ndarray, instances) -> np.ndarray:
+    """The mean colour of the pixels that no piece covers in the middle of the crop, which is
+    tray floor whatever the camera's jitter."""
+    u0, v0, u1, v1 = WORKSPACE_CROP
+    free = np.ones(rgb.shape[:2], bool)
+    for instance in instances:
+        free &= ~instance.mask
+    du, dv = (u1 - u0) // 4, (v1 - v0) // 4
+    middle = (slice(v0 + dv, v1 - dv), slice(u0 + du, u1 - du))
+    return rgb[middle][free[middle]].astype(float).mean(axis=0)
+
+
+def test_white_balance_takes_the_light_out_of_the_tray_floor(dataset, tmp_path):
+    u0, v0, u1, v1 = WORKSPACE_CROP
+    # Under the training light the gains are near 1.
+    labeled = LoadCocoSplit(dataset, "train").images[0]
+    rgb = labeled.LoadRgb()[..., :3]
+    gains = TrayWhiteBalanceGains(rgb[v0:v1, u0:u1])
+    assert np.all(np.abs(gains - 1.0) < 0.2)
+    balanced_floor = _FloorColour(rgb, labeled.instances) * gains
+    # The same frame under a warm, dim light (each channel scaled) gives the same input.
+    cast = np.clip(rgb * np.array([0.8, 0.6, 0.4]), 0, 255).astype(np.uint8)
+    mapping = Mapping(CONFIGS["tiny"], *rgb.shape[:2])
+    neutral, balanced = ToInput(rgb, mapping, True), ToInput(cast, mapping, True)
+    assert (balanced - neutral).abs().mean() < 0.01
+    assert (ToInput(cast, mapping) - ToInput(rgb, mapping)).abs().mean() > 0.03
+    # A frame rendered under the shifted batch's light (3000-4500 K, dimmer), other pieces:
+    # its floor differs from the first frame's, and white-balanced the two agree.
+    out = tmp_path / "shifted"
+    scenario = LoadScenario(name_or_file="cu-cual-new-batch", overrides=SPARSE)
+    GenerateDataset(scenario, scenario_name="cu-cual-new-batch", images=1, seed=4, out=out)
+    (shifted,) = LoadCocoSplit(out, "train").images
+    rgb = shifted.LoadRgb()[..., :3]
+    floor = _FloorColour(rgb, shifted.instances)
+    assert not np.allclose(floor, balanced_floor, rtol=0.15)
+    assert np.allclose(floor * TrayWhiteBalanceGains(rgb[v0:v1, u0:u1]), balanced_floor,
+                       rtol=0.05)
+
+
+def test_a_checkpoint_saved_before_white_balance_loads_without_it(trained, tmp_path):
+    out, _ = trained
+    payload = ReadCheckpoint(out / "last.pt")
+    assert payload["config"]["white_balance"] is True
+    del payload["config"]["white_balance"]
+    torch.save(payload, tmp_path / "before.pt")
+    _, config, _, _ = LoadCheckpoint(tmp_path / "before.pt")
+    assert config.white_balance is False
+    payload["config"]["unknown_field"] = 1
+    torch.save(payload, tmp_path / "unknown.pt")
+    with pytest.raises(CheckpointError, match="bad configuration"):
+        LoadCheckpoint(tmp_path / "unknown.pt")
+
+
+def test_overlapping_detections_become_disjoint_masks():
+    def Square(u, v, side, piece_class, score):
+        mask = np.zeros((40, 40), bool)
+        mask[v:v + side, u:u + side] = True
+        return Detection(mask=mask, piece_class=piece_class, score=score, box=BoundingBox(mask))
+
+    best = Square(0, 0, 10, "Cu", 0.9)
+    second_look = Square(1, 0, 10, "CuAl", 0.8)  # 90% on the best one's pixels: dropped.
+    neighbour = Square(8, 0, 10, "CuAl", 0.7)  # 20% on them: kept, without those pixels.
+    apart = Square(25, 25, 5, "Cu", 0.6)
+    kept = SuppressOverlaps([apart, neighbour, second_look, best], max_overlap=0.5)
+    assert [d.score for d in kept] == [0.9, 0.7, 0.6]
+    assert kept[0].mask.sum() == 100 and kept[2].mask.sum() == 25
+    assert kept[1].mask.sum() == 80 and kept[1].box == (10, 0, 17, 9)
+    assert not (kept[0].mask & kept[1].mask).any()

@@ -18,6 +18,9 @@ from scrapsort.atomic_files import LoadTorchPayload, SaveTorchAtomically
 
 CHECKPOINT_FORMAT = "scrapsort-maskrcnn"
 CHECKPOINT_VERSION = 1
+# Configuration fields added after version 1's first checkpoints; their defaults are the
+# behaviour before them.
+ADDED_CONFIG_FIELDS = ("white_balance", "max_mask_overlap")
 
 
 class CheckpointError(DatasetError):
@@ -32,6 +35,9 @@ def _ConfigToDict(config: MaskRcnnConfig) -> dict:
 
 def _ConfigFromDict(data: dict) -> MaskRcnnConfig:
     fields = {field.name: field for field in dataclasses.fields(MaskRcnnConfig)}
+    # A field added since the checkpoint was saved takes the default that reproduces how it
+    # was trained; any other difference is a mismatch.
+    data = {**{name: fields[name].default for name in ADDED_CONFIG_FIELDS}, **data}
     if set(data) != set(fields):
         raise ValueError(f"configuration fields {sorted(set(data) ^ set(fields))} differ")
     values = {key: tuple(value) if isinstance(value, list) else value

@@ -39,6 +39,15 @@ class MaskRcnnConfig:
     # Detections below this score are dropped; mask probability threshold.
     score_threshold: float = 0.5
     mask_threshold: float = 0.5
+    # Scale each colour channel of the crop so that the tray floor has the colour it has
+    # under the training light (``TrayWhiteBalanceGains``), in training and inference alike.
+    # Checkpoints saved before the field existed load with False, as they were trained.
+    white_balance: bool = False
+    # A top view shows each pixel of at most one piece. Detections are taken by descending
+    # score; one with more than this fraction of its mask on pixels already taken is dropped
+    # (a second detection of a piece), the others keep only their pixels not yet taken. None:
+    # every detection as the network gives it (as checkpoints saved before the field were).
+    max_mask_overlap: float | None = None
     # Training.
     batch_size: int = 4
     learning_rate: float = 1e-3
@@ -46,6 +55,16 @@ class MaskRcnnConfig:
     warmup_iterations: int = 200
     epochs: int = 40
 
+
+# The tray floor's colour, 0-255 RGB, under the training light: the mean of the white-balance
+# estimate (``TrayWhiteBalanceGains``) over the 314 training images of `scrapsort dataset
+# --scenario cu-cual --seed 0 --images 440` (2026-12-21; standard deviation 2.8, 2.8 and 3.8
+# between images). Every dataset preset and episode shares this tray.
+TRAY_REFERENCE_RGB = (31.224, 29.983, 29.052)
+# The tray floor is the darkest large surface in the crop and the pieces the brightest, so its
+# colour is estimated from the pixels whose brightness ranks between these quantiles: pure
+# floor while the pieces cover less than 40% of the crop.
+WHITE_BALANCE_BAND = (0.2, 0.6)
 
 # The camera frame's part that holds the tray (inner 0.45 m plus walls and a jitter margin).
 WORKSPACE_CROP = (112, 8, 536, 432)
@@ -64,7 +83,8 @@ CONFIGS = {
         anchor_sizes=(12, 24, 48, 96, 192), anchor_ratios=(0.5, 1.0, 2.0),
         crop_box=WORKSPACE_CROP, input_size=256, rpn_pre_nms_train=600,
         rpn_post_nms_train=300, rpn_pre_nms_test=300, rpn_post_nms_test=60,
-        box_batch_size_per_image=128, detections_per_image=40),
+        box_batch_size_per_image=128, detections_per_image=40, white_balance=True,
+        max_mask_overlap=0.5),
     # For tests only: trains in seconds, learns little.
     "tiny": MaskRcnnConfig(
         name="tiny", backbone="resnet10", fpn_channels=64, norm_groups=8,
@@ -73,5 +93,6 @@ CONFIGS = {
         crop_box=WORKSPACE_CROP, input_size=224, rpn_pre_nms_train=300,
         rpn_post_nms_train=150, rpn_pre_nms_test=150, rpn_post_nms_test=30,
         box_batch_size_per_image=64, detections_per_image=30, score_threshold=0.3,
-        batch_size=1, learning_rate=3e-3, warmup_iterations=20, epochs=60),
+        batch_size=1, learning_rate=3e-3, warmup_iterations=20, epochs=60,
+        white_balance=True, max_mask_overlap=0.5),
 }

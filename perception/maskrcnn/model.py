@@ -18,7 +18,7 @@ from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHe
 from torchvision.models.detection.mask_rcnn import MaskRCNNHeads, MaskRCNNPredictor
 from torchvision.models.resnet import BasicBlock, Bottleneck, ResNet
 
-from perception.maskrcnn.config import MaskRcnnConfig
+from perception.maskrcnn.config import TRAY_REFERENCE_RGB, WHITE_BALANCE_BAND, MaskRcnnConfig
 
 _STAGES = {"resnet10": (BasicBlock, [1, 1, 1, 1]), "resnet18": (BasicBlock, [2, 2, 2, 2]),
            "resnet50": (Bottleneck, [3, 4, 6, 3])}
@@ -92,10 +92,28 @@ def Mapping(config: MaskRcnnConfig, frame_height: int, frame_width: int) -> Fram
     return FrameMapping(u0, v0, width, height, config.input_size / max(width, height))
 
 
-def ToInput(rgb: np.ndarray, mapping: FrameMapping) -> torch.Tensor:
-    """(H, W, 3) uint8 frame -> (3, h, w) float tensor in [0, 1] of the cropped, scaled part."""
+def TrayWhiteBalanceGains(crop: np.ndarray) -> np.ndarray:
+    """Per-channel gains that bring the tray floor of ``crop`` ((h, w, 3) uint8, the workspace
+    part of a frame) to ``TRAY_REFERENCE_RGB``: the light's colour and brightness divided out.
+
+    The floor's colour is the mean of the pixels (every second row and column) whose
+    brightness ranks inside ``WHITE_BALANCE_BAND``.
+    """
+    pixels = crop[::2, ::2].reshape(-1, 3).astype(np.float64)
+    brightness = pixels.sum(axis=1)
+    low, high = np.quantile(brightness, WHITE_BALANCE_BAND)
+    floor = pixels[(brightness >= low) & (brightness <= high)].mean(axis=0)
+    return np.asarray(TRAY_REFERENCE_RGB) / np.maximum(floor, 1.0)
+
+
+def ToInput(rgb: np.ndarray, mapping: FrameMapping, white_balance: bool = False) -> torch.Tensor:
+    """(H, W, 3) uint8 frame -> (3, h, w) float tensor in [0, 1] of the cropped, scaled part,
+    white-balanced on the tray floor if asked (``TrayWhiteBalanceGains``)."""
     crop = rgb[mapping.v0:mapping.v0 + mapping.height, mapping.u0:mapping.u0 + mapping.width]
     tensor = torch.from_numpy(np.ascontiguousarray(crop)).permute(2, 0, 1).float() / 255.0
+    if white_balance:
+        gains = torch.as_tensor(TrayWhiteBalanceGains(crop), dtype=tensor.dtype)
+        tensor = (tensor * gains[:, None, None]).clamp(0.0, 1.0)
     return nn.functional.interpolate(tensor[None], size=mapping.input_shape, mode="bilinear",
                                      align_corners=False, antialias=True)[0]
 

@@ -1,5 +1,6 @@
 """Mask R-CNN as an InstancePredictor: camera frame in, detections (frame masks) out."""
 
+import dataclasses
 import pathlib
 
 import numpy as np
@@ -47,7 +48,8 @@ class MaskRcnnPredictor:
     def Predict(self, rgb: np.ndarray) -> list[Detection]:
         height, width = rgb.shape[:2]
         mapping = Mapping(self.config, height, width)
-        (output,) = self.model([ToInput(rgb[..., :3], mapping)])
+        (output,) = self.model([ToInput(rgb[..., :3], mapping,
+                                             self.config.white_balance)])
         keep = output["scores"] >= self.config.score_threshold
         masks = ProbabilitiesToFrame(output["masks"][keep], mapping, height, width,
                                      self.config.mask_threshold)
@@ -57,4 +59,24 @@ class MaskRcnnPredictor:
             if mask.any():
                 detections.append(Detection(mask=mask, piece_class=self.classes[label - 1],
                                             score=float(score), box=BoundingBox(mask)))
-        return detections
+        if self.config.max_mask_overlap is None:
+            return detections
+        return SuppressOverlaps(detections, self.config.max_mask_overlap)
+
+
+def SuppressOverlaps(detections: list[Detection], max_overlap: float) -> list[Detection]:
+    """Disjoint masks, as a top view shows: by descending score, a detection with more than
+    ``max_overlap`` of its mask on pixels already taken is dropped, the others keep the pixels
+    not yet taken (and are dropped if none are left)."""
+    kept: list[Detection] = []
+    taken = None
+    for detection in sorted(detections, key=lambda d: -d.score):
+        if taken is None:
+            taken = np.zeros_like(detection.mask)
+        overlap = np.count_nonzero(detection.mask & taken) / detection.area
+        mask = detection.mask & ~taken
+        if overlap > max_overlap or not mask.any():
+            continue
+        kept.append(dataclasses.replace(detection, mask=mask, box=BoundingBox(mask)))
+        taken |= detection.mask
+    return kept

@@ -74,7 +74,7 @@ def LoadSamples(split: CocoSplit, config: MaskRcnnConfig) -> list[Sample]:
             masks = torch.zeros((0, *mapping.input_shape), dtype=torch.uint8)
         labels = torch.tensor([split.classes.index(i.piece_class) + 1
                                for i in labeled.instances], dtype=torch.int64)
-        samples.append(Sample(ToInput(rgb, mapping), masks, labels))
+        samples.append(Sample(ToInput(rgb, mapping, config.white_balance), masks, labels))
     return samples
 
 
