@@ -67,16 +67,24 @@ class MaskRcnnPredictor:
 def SuppressOverlaps(detections: list[Detection], max_overlap: float) -> list[Detection]:
     """Disjoint masks, as a top view shows: by descending score, a detection with more than
     ``max_overlap`` of its mask on pixels already taken is dropped, the others keep the pixels
-    not yet taken (and are dropped if none are left)."""
+    not yet taken (and are dropped if none are left). Works within each detection's box,
+    which must bound its mask (``BoundingBox``)."""
     kept: list[Detection] = []
-    taken = None
+    if not detections:
+        return kept
+    taken = np.zeros_like(detections[0].mask)
     for detection in sorted(detections, key=lambda d: -d.score):
-        if taken is None:
-            taken = np.zeros_like(detection.mask)
-        overlap = np.count_nonzero(detection.mask & taken) / detection.area
-        mask = detection.mask & ~taken
-        if overlap > max_overlap or not mask.any():
+        u0, v0, u1, v1 = detection.box
+        window = (slice(v0, v1 + 1), slice(u0, u1 + 1))
+        piece = detection.mask[window]
+        free = piece & ~taken[window]
+        area, free_count = np.count_nonzero(piece), np.count_nonzero(free)
+        if (area - free_count) / area > max_overlap or free_count == 0:
             continue
-        kept.append(dataclasses.replace(detection, mask=mask, box=BoundingBox(mask)))
-        taken |= detection.mask
+        mask = np.zeros_like(detection.mask)
+        mask[window] = free
+        fu0, fv0, fu1, fv1 = BoundingBox(free)
+        kept.append(dataclasses.replace(detection, mask=mask,
+                                        box=(u0 + fu0, v0 + fv0, u0 + fu1, v0 + fv1)))
+        taken[window] |= piece
     return kept
