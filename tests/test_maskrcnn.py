@@ -7,7 +7,9 @@ import json
 import numpy as np
 import pytest
 import torch
+import torchvision
 import yaml
+from torchvision.ops import masks_to_boxes
 
 from perception.datasets.coco import (
     DatasetError,
@@ -25,7 +27,14 @@ from perception.maskrcnn.checkpoint import (
     SaveCheckpoint,
 )
 from perception.maskrcnn.config import CONFIGS, WORKSPACE_CROP
-from perception.maskrcnn.model import BuildMaskRcnn, Mapping, ToInput, TrayWhiteBalanceGains
+from perception.maskrcnn.model import (
+    BuildMaskRcnn,
+    Mapping,
+    MasksToInput,
+    PasteMasksInFrame,
+    ToInput,
+    TrayWhiteBalanceGains,
+)
 from perception.maskrcnn.predictor import (
     MaskRcnnPredictor,
     ShippedCheckpoint,
@@ -310,3 +319,32 @@ def test_overlapping_detections_become_disjoint_masks():
     assert kept[0].mask.sum() == 100 and kept[2].mask.sum() == 25
     assert kept[1].mask.sum() == 80 and kept[1].box == (10, 0, 17, 9)
     assert not (kept[0].mask & kept[1].mask).any()
+
+
+def test_mask_targets_paste_back_onto_their_pieces_in_the_frame():
+    """Piece masks, cut to their boxes' M x M cells as training cuts mask targets, pasted back
+    into the camera frame land on their pieces: no shift beyond what the cutting loses (the
+    targets start half an input pixel inside the box), the same pixels but a rim. Pasting
+    into the network input and scaling that up, as torchvision's forward would, shifts
+    them by two thirds of a frame pixel up and left, and IoU 0.86."""
+    mapping = Mapping(CONFIGS["default"], 480, 640)
+    rng = np.random.default_rng(0)
+    v, u = np.mgrid[:480, :640]
+    ious, row_shifts, column_shifts = [], [], []
+    for _ in range(40):  # Tube tops: ellipses 16-50 x 10-24 pixels, any direction.
+        (cu, cv), (a, b) = rng.uniform((200, 100), (400, 300)), rng.uniform((8, 5), (25, 12))
+        c, s = np.cos(angle := rng.uniform(0.0, np.pi)), np.sin(angle)
+        along, across = (u - cu) * c + (v - cv) * s, (v - cv) * c - (u - cu) * s
+        frame = (along / a) ** 2 + (across / b) ** 2 <= 1.0
+        target = MasksToInput(frame[None], mapping).float()
+        box = masks_to_boxes(target)
+        box[:, 2:] += 1.0  # As training does (train.LoadSamples).
+        cells = torchvision.ops.roi_align(target[:, None], [box], (28, 28), 1.0)
+        ((pasted, pasted_box),) = PasteMasksInFrame(cells, box, mapping, 480, 640, 0.5)
+        assert pasted_box == BoundingBox(pasted)
+        ious.append((pasted & frame).sum() / (pasted | frame).sum())
+        (rows, columns), (true_rows, true_columns) = np.nonzero(pasted), np.nonzero(frame)
+        row_shifts.append(rows.mean() - true_rows.mean())
+        column_shifts.append(columns.mean() - true_columns.mean())
+    assert np.mean(ious) > 0.9 and min(ious) > 0.7
+    assert abs(np.mean(row_shifts)) < 0.3 and abs(np.mean(column_shifts)) < 0.3

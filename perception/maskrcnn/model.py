@@ -16,8 +16,10 @@ from torchvision.models.detection.anchor_utils import AnchorGenerator
 from torchvision.models.detection.backbone_utils import BackboneWithFPN
 from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHead
 from torchvision.models.detection.mask_rcnn import MaskRCNNHeads, MaskRCNNPredictor
+from torchvision.models.detection.transform import resize_boxes
 from torchvision.models.resnet import BasicBlock, Bottleneck, ResNet
 
+from perception.detections import BoundingBox
 from perception.maskrcnn.config import TRAY_REFERENCE_RGB, WHITE_BALANCE_BAND, MaskRcnnConfig
 
 _STAGES = {"resnet10": (BasicBlock, [1, 1, 1, 1]), "resnet18": (BasicBlock, [2, 2, 2, 2]),
@@ -99,8 +101,8 @@ def TrayWhiteBalanceGains(crop: np.ndarray) -> np.ndarray:
     The floor's colour is the mean of the pixels (every second row and column) whose
     brightness ranks inside ``WHITE_BALANCE_BAND``.
     """
-    pixels = crop[::2, ::2].reshape(-1, 3).astype(np.float64)
-    brightness = pixels.sum(axis=1)
+    pixels = crop[::2, ::2].reshape(-1, 3)
+    brightness = pixels.sum(axis=1, dtype=np.int32)
     low, high = np.quantile(brightness, WHITE_BALANCE_BAND)
     floor = pixels[(brightness >= low) & (brightness <= high)].mean(axis=0)
     return np.asarray(TRAY_REFERENCE_RGB) / np.maximum(floor, 1.0)
@@ -110,12 +112,13 @@ def ToInput(rgb: np.ndarray, mapping: FrameMapping, white_balance: bool = False)
     """(H, W, 3) uint8 frame -> (3, h, w) float tensor in [0, 1] of the cropped, scaled part,
     white-balanced on the tray floor if asked (``TrayWhiteBalanceGains``)."""
     crop = rgb[mapping.v0:mapping.v0 + mapping.height, mapping.u0:mapping.u0 + mapping.width]
-    tensor = torch.from_numpy(np.ascontiguousarray(crop)).permute(2, 0, 1).float() / 255.0
+    # Scaled and balanced in the frame's (h, w, 3) layout, then viewed as (3, h, w).
+    pixels = torch.from_numpy(np.ascontiguousarray(crop)).float() / 255.0
     if white_balance:
-        gains = torch.as_tensor(TrayWhiteBalanceGains(crop), dtype=tensor.dtype)
-        tensor = (tensor * gains[:, None, None]).clamp(0.0, 1.0)
-    return nn.functional.interpolate(tensor[None], size=mapping.input_shape, mode="bilinear",
-                                     align_corners=False, antialias=True)[0]
+        gains = torch.as_tensor(TrayWhiteBalanceGains(crop), dtype=pixels.dtype)
+        pixels = (pixels * gains).clamp_(0.0, 1.0)
+    return nn.functional.interpolate(pixels.permute(2, 0, 1)[None], size=mapping.input_shape,
+                                     mode="bilinear", align_corners=False, antialias=True)[0]
 
 
 def MasksToInput(masks: np.ndarray, mapping: FrameMapping) -> torch.Tensor:
@@ -127,14 +130,67 @@ def MasksToInput(masks: np.ndarray, mapping: FrameMapping) -> torch.Tensor:
     return (scaled >= 0.5).to(torch.uint8)
 
 
-def ProbabilitiesToFrame(probabilities: torch.Tensor, mapping: FrameMapping,
-                         frame_height: int, frame_width: int, threshold: float) -> np.ndarray:
-    """(N, 1, h, w) mask probabilities of the input -> (N, H, W) bool masks of the frame."""
-    count = probabilities.shape[0]
-    masks = np.zeros((count, frame_height, frame_width), bool)
-    if count:
-        scaled = nn.functional.interpolate(probabilities, size=(mapping.height, mapping.width),
-                                           mode="bilinear", align_corners=False)[:, 0]
-        masks[:, mapping.v0:mapping.v0 + mapping.height,
-              mapping.u0:mapping.u0 + mapping.width] = (scaled >= threshold).numpy()
-    return masks
+def DetectInInput(model: MaskRCNN, image: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The eval-mode network on one (3, h, w) input, its masks left unpasted: ``boxes`` (N, 4)
+    in input pixels, ``labels``, ``scores``, and ``masks`` (N, 1, M, M), each mask's
+    probabilities over its box (torchvision's ``forward`` would paste them into the input
+    image first; ``PasteMasksInFrame`` pastes them into the camera frame in one step)."""
+    images, _ = model.transform([image])
+    features = model.backbone(images.tensors)
+    proposals, _ = model.rpn(images, features)
+    (output,), _ = model.roi_heads(features, proposals, images.image_sizes)
+    output["boxes"] = resize_boxes(output["boxes"], images.image_sizes[0], image.shape[-2:])
+    return output
+
+
+def _SampleWeights(cells: np.ndarray, side: int) -> np.ndarray:
+    """(len(cells), side) weights of linear interpolation between mask cells, zero past the
+    mask's edge cells: row k samples the mask at (fractional) cell index ``cells[k]``."""
+    weights = np.zeros((len(cells), side))
+    low = np.floor(cells).astype(int)
+    fraction = cells - low
+    for index, weight in ((low, 1.0 - fraction), (low + 1, fraction)):
+        valid = (index >= 0) & (index < side)
+        weights[np.flatnonzero(valid), index[valid]] = weight[valid]
+    return weights
+
+
+def PasteMasksInFrame(probabilities: torch.Tensor, boxes: torch.Tensor, mapping: FrameMapping,
+                      frame_height: int, frame_width: int, threshold: float
+                      ) -> list[tuple[np.ndarray, tuple[int, int, int, int]] | None]:
+    """(N, 1, M, M) box-relative mask probabilities and their (N, 4) boxes in input pixels ->
+    per detection, its (H, W) bool frame mask and inclusive pixel box, or None where no
+    pixel reaches ``threshold``.
+
+    Each frame pixel of the crop near the box samples the mask bilinearly where its centre
+    falls, in the coordinates the mask targets were made in: torchvision's training crops
+    each target with ``roi_align(aligned=False)``, which puts cell j of a box (x0, x1) at
+    input coordinate x0 + 0.5 + (j + 0.5) (x1 - x0) / M (pixel i spans [i, i + 1)).
+    """
+    side = probabilities.shape[-1]
+    results: list[tuple[np.ndarray, tuple[int, int, int, int]] | None] = []
+    crop_u1, crop_v1 = mapping.u0 + mapping.width, mapping.v0 + mapping.height
+    for mask, (x0, y0, x1, y1) in zip(probabilities[:, 0].double().numpy(),
+                                      boxes.double().tolist(), strict=True):
+        spans = []
+        for low, high, origin, end in ((x0, x1, mapping.u0, crop_u1),
+                                       (y0, y1, mapping.v0, crop_v1)):
+            cell = max(high - low, 1e-6) / side
+            # Frame pixels whose centres lie within one cell of the box's mask.
+            first = max(origin, int(np.floor((low + 0.5 - cell) / mapping.scale + origin)))
+            last = min(end, int(np.ceil((high + 0.5 + cell) / mapping.scale + origin)) + 1)
+            inputs = (np.arange(first, last) + 0.5 - origin) * mapping.scale
+            spans.append((first, last, _SampleWeights((inputs - low - 0.5) / cell - 0.5, side)))
+        (u0, u1, across), (v0, v1, down) = spans
+        if u1 <= u0 or v1 <= v0:
+            results.append(None)
+            continue
+        window = (down @ mask @ across.T) >= threshold
+        if not window.any():
+            results.append(None)
+            continue
+        frame = np.zeros((frame_height, frame_width), bool)
+        frame[v0:v1, u0:u1] = window
+        wu0, wv0, wu1, wv1 = BoundingBox(window)
+        results.append((frame, (u0 + wu0, v0 + wv0, u0 + wu1, v0 + wv1)))
+    return results

@@ -9,7 +9,7 @@ import torch
 from perception.detections import BoundingBox, Detection
 from perception.maskrcnn.checkpoint import LoadCheckpoint
 from perception.maskrcnn.config import MaskRcnnConfig
-from perception.maskrcnn.model import Mapping, ProbabilitiesToFrame, ToInput
+from perception.maskrcnn.model import DetectInInput, Mapping, PasteMasksInFrame, ToInput
 
 # The checkpoint shipped with the project (scripts/ship_weights.py; README, Mask R-CNN).
 SHIPPED_CHECKPOINT = pathlib.Path(__file__).parent / "weights" / "default.pt"
@@ -48,17 +48,18 @@ class MaskRcnnPredictor:
     def Predict(self, rgb: np.ndarray) -> list[Detection]:
         height, width = rgb.shape[:2]
         mapping = Mapping(self.config, height, width)
-        (output,) = self.model([ToInput(rgb[..., :3], mapping,
-                                             self.config.white_balance)])
+        output = DetectInInput(self.model, ToInput(rgb[..., :3], mapping,
+                                                   self.config.white_balance))
         keep = output["scores"] >= self.config.score_threshold
-        masks = ProbabilitiesToFrame(output["masks"][keep], mapping, height, width,
-                                     self.config.mask_threshold)
+        pasted = PasteMasksInFrame(output["masks"][keep], output["boxes"][keep], mapping,
+                                   height, width, self.config.mask_threshold)
         detections = []
-        for mask, label, score in zip(masks, output["labels"][keep].tolist(),
-                                      output["scores"][keep].tolist(), strict=True):
-            if mask.any():
+        for paste, label, score in zip(pasted, output["labels"][keep].tolist(),
+                                       output["scores"][keep].tolist(), strict=True):
+            if paste is not None:
+                mask, box = paste
                 detections.append(Detection(mask=mask, piece_class=self.classes[label - 1],
-                                            score=float(score), box=BoundingBox(mask)))
+                                            score=float(score), box=box))
         if self.config.max_mask_overlap is None:
             return detections
         return SuppressOverlaps(detections, self.config.max_mask_overlap)
