@@ -14,11 +14,13 @@ def test_named_scenarios_load_and_overrides_apply():
     default = LoadScenario(name_or_file="default")
     assert default.num_pieces == 20
     assert {b.piece_class for b in default.bins} == {"Cu", "CuAl"}
-    assert default.episode.policy == "gn"  # The learned push-grasp policy runs by default.
+    assert default.episode.policy == "gn"  # The learned push-grasp policy runs by default,
+    assert default.perception.detector == "maskrcnn"  # on what the camera sees.
     small = LoadScenario(name_or_file="small", overrides="{num_pieces: 3, random_seed: 7}")
     assert small.num_pieces == 3
     assert small.random_seed == 7
     assert small.pile.kind == "scattered"
+    assert small.perception.detector == "ground_truth"
 
 
 def test_scenario_file_with_every_section(tmp_path):

@@ -1,19 +1,25 @@
 # Named scenarios of the sort station. Each entry is a Scenario (scrapsort/scenario.py); fields
 # left out keep their defaults. Entries reuse one another with YAML anchors and merge keys.
 
-# The default episode: 20 mixed Cu/CuAl pieces dropped as a pile, seed 0, the best policy.
+# The default episode: 20 mixed Cu/CuAl pieces dropped as a pile, seed 0, the best policy,
+# sorting with what the camera sees (the shipped Mask R-CNN).
 default: &default
   random_seed: 0
   num_pieces: 20
   scrap:
     class_fractions: {Cu: 0.5, CuAl: 0.5}
+  perception:
+    detector: maskrcnn
   episode:
     policy: gn
 
-# A short episode for tests and quick looks: 4 pieces scattered over the tray.
+# A short episode for tests and quick looks: 4 pieces scattered over the tray, the
+# ground-truth detector (exact masks and classes).
 small:
   <<: *default
   num_pieces: 4
+  perception:
+    detector: ground_truth
   pile:
     kind: scattered
     settle_time: 1.0
@@ -61,8 +67,11 @@ cu-cual-new-batch:
       max_tilt_degrees: 45.0
 
 # Sec. VI-B: aluminium, copper and brass under several lighting conditions (300 images).
+# The shipped network knows Cu and CuAl only, so its episodes use the ground-truth detector.
 al-cu-brass-lighting:
   <<: *default
+  perception:
+    detector: ground_truth
   scrap:
     class_fractions: {Cu: 1.0, Al: 1.0, brass: 1.0}
   bins:
@@ -84,6 +93,8 @@ al-cu-brass-lighting:
 # in texture. 100 labeled images as the paper, plus 25 for testing.
 stator:
   <<: *default
+  perception:
+    detector: ground_truth  # As al-cu-brass-lighting.
   scrap:
     class_fractions: {coil: 0.6, steel: 0.4}
     longest_dimension_range: [0.035, 0.065]
