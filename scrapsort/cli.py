@@ -95,7 +95,9 @@ def _EvaluateCommand(arguments: argparse.Namespace) -> int:
 def _TrainMaskRcnnCommand(arguments: argparse.Namespace) -> int:
     from perception.maskrcnn.train import TrainMaskRcnn
 
-    status = TrainMaskRcnn(dataset=pathlib.Path(arguments.dataset), config_name=arguments.config,
+    datasets = [pathlib.Path(folder) for folder in arguments.dataset]
+    status = TrainMaskRcnn(dataset=datasets[0] if len(datasets) == 1 else datasets,
+                           config_name=arguments.config,
                            out=pathlib.Path(arguments.out), epochs=arguments.epochs,
                            seed=arguments.seed, threads=arguments.threads,
                            init=arguments.init and pathlib.Path(arguments.init))
@@ -243,7 +245,9 @@ def MakeParser() -> argparse.ArgumentParser:
     train = commands.add_parser(
         "train-maskrcnn", help="train Mask R-CNN on a dataset, from scratch or from --init "
                                "(resumes a run)")
-    train.add_argument("--dataset", required=True, help="a scrapsort dataset folder")
+    train.add_argument("--dataset", required=True, action="append",
+                       help="a scrapsort dataset folder; repeat it to train on several with "
+                            "the same classes")
     train.add_argument("--config", default="default", help="default, paper or tiny")
     train.add_argument("--out", required=True, help="run folder (checkpoints, curve)")
     train.add_argument("--epochs", type=int, help="epochs (default: the config's)")

@@ -3,6 +3,7 @@ diagram as a LeafSystem, and refuses corrupt or mismatched checkpoints."""
 
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from perception.datasets.coco import (
     DatasetError,
     HoldOutValidation,
     LoadCocoSplit,
+    MergeSplits,
     ValidationCount,
 )
 from perception.datasets.generate import GenerateDataset
@@ -160,6 +162,55 @@ def test_a_fine_tune_starts_from_the_given_checkpoint(dataset, trained, tmp_path
     assert main(["train-maskrcnn", "--dataset", str(dataset), "--config", "tiny",
                  "--out", str(tmp_path / "tuned"), "--epochs", "1",
                  "--init", str(tmp_path / "tuned" / "last.pt")]) == 2
+
+
+def test_a_run_trains_on_several_datasets_with_the_same_classes(dataset, tmp_path, capsys):
+    other = tmp_path / "other"
+    shutil.copytree(dataset, other)
+    splits = [HoldOutValidation(LoadCocoSplit(folder, "train"))[0]
+              for folder in (dataset, other)]
+    merged = MergeSplits(splits)
+    # Every image once, with ids COCO's mask mAP can tell apart, and its masks unchanged.
+    assert len(merged.images) == sum(len(split.images) for split in splits)
+    assert [i.image_id for i in merged.images] == list(range(1, len(merged.images) + 1))
+    assert [r["id"] for r in merged.coco["images"]] == [i.image_id for i in merged.images]
+    annotation_ids = [a["id"] for a in merged.coco["annotations"]]
+    assert annotation_ids == [instance.annotation_id for labeled in merged.images
+                              for instance in labeled.instances]
+    assert len(set(annotation_ids)) == len(annotation_ids)
+    first = splits[0].images[0]
+    copied = merged.images[len(splits[0].images)]
+    assert copied.path.is_relative_to(other) and not first.path.is_relative_to(other)
+    assert all((a.mask == b.mask).all() for a, b in zip(first.instances, copied.instances,
+                                                        strict=True))
+
+    out = tmp_path / "run"
+    assert main(["train-maskrcnn", "--dataset", str(dataset), "--dataset", str(other),
+                 "--config", "tiny", "--out", str(out), "--epochs", "1", "--threads", "2"]) == 0
+    status = json.loads((out / "training.json").read_text())
+    assert status["status"] == "done"
+    assert status["arguments"]["dataset"] == [str(dataset.resolve()), str(other.resolve())]
+    held_out = sorted(i.image_id for i in LoadCocoSplit(dataset, "train").images)[-1:]
+    assert status["arguments"]["validation_image_ids"] == [held_out, held_out]
+    capsys.readouterr()
+
+    # The same folder twice, or a dataset of other classes: one line, exit 2, no run folder.
+    assert main(["train-maskrcnn", "--dataset", str(dataset), "--dataset", str(dataset),
+                 "--config", "tiny", "--out", str(tmp_path / "twice"), "--epochs", "1"]) == 2
+    assert "given twice" in capsys.readouterr().err
+    renamed = tmp_path / "renamed"
+    shutil.copytree(dataset, renamed)
+    for split in ("train", "test"):
+        path = renamed / f"{split}.json"
+        coco = json.loads(path.read_text())
+        for category in coco["categories"]:
+            category["name"] = {"Cu": "Al", "CuAl": "brass"}[category["name"]]
+        path.write_text(json.dumps(coco))
+    assert main(["train-maskrcnn", "--dataset", str(dataset), "--dataset", str(renamed),
+                 "--config", "tiny", "--out", str(tmp_path / "mixed"), "--epochs", "1"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "same classes" in error and len(error.splitlines()) == 1
+    assert not (tmp_path / "twice").exists() and not (tmp_path / "mixed").exists()
 
 
 def test_the_shipped_checkpoint_is_the_default_config_and_finds_pieces(dataset):

@@ -150,6 +150,43 @@ def _SubSplit(split: CocoSplit, images: list[LabeledImage]) -> CocoSplit:
     return CocoSplit(path=split.path, classes=split.classes, images=tuple(images), coco=coco)
 
 
+def MergeSplits(splits: list[CocoSplit]) -> CocoSplit:
+    """One split of the images of several, for training on more than one dataset.
+
+    The classes must be the same, in the same order. Image and annotation ids are renumbered
+    from 1 in the order given (each dataset numbers its own from 1), so that COCO's mask mAP
+    sees every image once; the images keep their files. One split is returned as it is.
+    """
+    if not splits:
+        raise ValueError("MergeSplits needs at least one split")
+    if len(splits) == 1:
+        return splits[0]
+    for split in splits[1:]:
+        if split.classes != splits[0].classes:
+            raise DatasetError(
+                f"{split.path}: classes {', '.join(split.classes)} differ from "
+                f"{splits[0].path}'s ({', '.join(splits[0].classes)}); datasets trained on "
+                "together need the same classes")
+    images, image_records, annotation_records = [], [], []
+    for split in splits:
+        records = {record.get("id"): record for record in split.coco.get("images", [])}
+        annotations = {a.get("id"): a for a in split.coco.get("annotations", [])}
+        for labeled in split.images:
+            image_id = len(images) + 1
+            instances = []
+            for instance in labeled.instances:
+                annotation_id = len(annotation_records) + 1
+                annotation_records.append({**annotations.get(instance.annotation_id, {}),
+                                           "id": annotation_id, "image_id": image_id})
+                instances.append(dataclasses.replace(instance, annotation_id=annotation_id))
+            image_records.append({**records.get(labeled.image_id, {}), "id": image_id})
+            images.append(dataclasses.replace(labeled, image_id=image_id,
+                                              instances=tuple(instances)))
+    coco = {**splits[0].coco, "images": image_records, "annotations": annotation_records}
+    return CocoSplit(path=splits[0].path, classes=splits[0].classes, images=tuple(images),
+                     coco=coco)
+
+
 def ReadManifest(dataset_dir: pathlib.Path) -> dict:
     """The dataset's manifest; DatasetError if missing, corrupt or of another format."""
     path = dataset_dir / MANIFEST_FILE_NAME

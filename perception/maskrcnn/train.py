@@ -17,7 +17,7 @@ import os
 import pathlib
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
@@ -28,6 +28,7 @@ from perception.datasets.coco import (
     CocoSplit,
     HoldOutValidation,
     LoadCocoSplit,
+    MergeSplits,
     ReadManifest,
     WriteJsonAtomically,
 )
@@ -174,11 +175,16 @@ def _LoadInitWeights(model: torch.nn.Module, init: pathlib.Path, classes: list[s
     PutWeights(model, source.state_dict(), init, config_name)
 
 
-def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
+def TrainMaskRcnn(*, dataset: pathlib.Path | Sequence[pathlib.Path], config_name: str,
+                  out: pathlib.Path,
                   epochs: int | None = None, seed: int = 0, threads: int | None = None,
                   augment: bool = True, init: pathlib.Path | None = None,
                   progress: Callable[[str], None] | None = None) -> dict:
     """Trains (or resumes) a run; returns the final training.json contents.
+
+    ``dataset`` is one dataset folder or several with the same classes: the run fits on all
+    their training images and chooses its epoch on all their held-out ones (each dataset's
+    own, as for one dataset).
 
     ``init`` is one of the project's own checkpoints (same config and classes) to start from
     instead of untrained weights: a fine-tune. Its learning-rate schedule, warm-up included,
@@ -192,16 +198,32 @@ def TrainMaskRcnn(*, dataset: pathlib.Path, config_name: str, out: pathlib.Path,
     epochs = epochs or config.epochs
     if epochs < 1:
         raise UserInputError(f"--epochs must be at least 1, got {epochs}")
-    dataset = pathlib.Path(dataset)
-    manifest = ReadManifest(dataset)
-    if not manifest.get("complete"):
-        raise UserInputError(f"{dataset}: the dataset is not complete; finish generating it")
+    datasets = ([pathlib.Path(dataset)] if isinstance(dataset, str | os.PathLike)
+                else [pathlib.Path(d) for d in dataset])
+    if not datasets:
+        raise UserInputError("no dataset to train on")
+    if len({folder.resolve() for folder in datasets}) < len(datasets):
+        raise UserInputError("a dataset is given twice; each is trained on once")
+    fingerprints, fit_splits, validation_splits = [], [], []
+    for folder in datasets:
+        manifest = ReadManifest(folder)
+        if not manifest.get("complete"):
+            raise UserInputError(f"{folder}: the dataset is not complete; finish generating it")
+        fingerprints.append(manifest.get("fingerprint"))
+        fit, validation = _FitAndValidationSplits(folder)
+        fit_splits.append(fit)
+        validation_splits.append(validation)
+    validation_ids = [sorted(i.image_id for i in split.images) for split in validation_splits]
+    train_split = MergeSplits(fit_splits)
+    validation_split = MergeSplits(validation_splits)
     out = pathlib.Path(out)
-    train_split, validation_split = _FitAndValidationSplits(dataset)
-    arguments = {"dataset": str(dataset.resolve()), "dataset_fingerprint":
-                 manifest.get("fingerprint"), "config": config_name, "epochs": epochs,
-                 "seed": seed, "augment": augment,
-                 "validation_image_ids": sorted(i.image_id for i in validation_split.images)}
+    # One dataset is recorded as before, so that runs of earlier versions still resume.
+    single = len(datasets) == 1
+    names = [str(folder.resolve()) for folder in datasets]
+    arguments = {"dataset": names[0] if single else names,
+                 "dataset_fingerprint": fingerprints[0] if single else fingerprints,
+                 "config": config_name, "epochs": epochs, "seed": seed, "augment": augment,
+                 "validation_image_ids": validation_ids[0] if single else validation_ids}
     classes = list(train_split.classes)
     torch.manual_seed(seed)
     model = BuildMaskRcnn(config, len(classes))
