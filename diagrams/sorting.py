@@ -26,7 +26,7 @@ from perception.camera_geometry import CameraModel
 from perception.ground_truth import GroundTruthDetector
 from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
 from perception.predictor_system import PredictorDetector
-from planning.bin_check import TrayPixels
+from planning.bin_check import FloorDepth, TrayPixels
 from planning.differential_ik import MakeControlPlant, MakeDifferentialIk, TcpPose
 from planning.gn.checkpoint import SHIPPED_CHECKPOINT as GN_SHIPPED_CHECKPOINT
 from planning.gn.checkpoint import LoadCheckpoint
@@ -199,13 +199,16 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
                 X_BT=tcp_frame.GetFixedPoseInBodyFrame(),
                 regions=WorkspaceRegionsFromScenario(scenario), geometry=geometry,
                 episode=scenario.episode, initial_settle_time=scenario.pile.settle_time,
-                tray_pixels=TrayPixels(camera, workspace)),
+                tray_pixels=TrayPixels(camera, workspace),
+                floor_depth=FloorDepth(camera, workspace)),
     )
     for port in ("body_poses", "body_spatial_velocities", "contact_results"):
         builder.Connect(station.GetOutputPort(port), planner.GetInputPort(port))
     builder.Connect(station.GetOutputPort("gripper.width"), planner.GetInputPort("gripper_width"))
     builder.Connect(policy_system.GetOutputPort("action"), planner.GetInputPort("action"))
     builder.Connect(detector.GetOutputPort("detections"), planner.GetInputPort("detections"))
+    builder.Connect(station.GetOutputPort("camera.depth_image"),
+                    planner.GetInputPort("depth_image"))
     builder.Connect(planner.GetOutputPort("policy_request"),
                     policy_system.GetInputPort("request"))
     builder.Connect(planner.GetOutputPort("gripper_command"),

@@ -120,6 +120,9 @@ class ActionRecord:
     tray_area_lost: dict[str, int] = dataclasses.field(default_factory=dict)
     checked_bin: str | None = None
     tray_median_area: float | None = None
+    # The occupied area (depth image) the tray lost beyond what the classes' masks lost, px:
+    # a piece no mask covered went with the grasp (None: no depth image or no check).
+    tray_unseen_area_lost: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)

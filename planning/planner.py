@@ -18,6 +18,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.sensors import ImageDepth32F
 
 from planning.actions import (
     CLUTTER_RADIUS,
@@ -27,7 +28,7 @@ from planning.actions import (
     GripperClear,
     Outcome,
 )
-from planning.bin_check import BACK_TO_TRAY, BinCheck, CheckBin, TrayView, ViewTray
+from planning.bin_check import BACK_TO_TRAY, BinCheck, CheckBin, Occupied, TrayView, ViewTray
 from planning.judge import (
     HELD,
     TRAY,
@@ -141,6 +142,8 @@ class Planner(LeafSystem):
         action: the policy's next action (evaluated only when the arm is idle and settled).
         detections: list[Detection], the policy's; read when a grasp begins and at the end of
             its carry (episode.bin_check); optional: unconnected, no check runs.
+        depth_image: ImageDepth32F, the camera's, read with the detections by the bin check
+            to count the tray's occupied pixels (with ``floor_depth``); optional.
     Output ports:
         X_WT_desired: the commanded tcp pose (RigidTransform).
         gripper_command: the commanded pad opening, m.
@@ -152,11 +155,14 @@ class Planner(LeafSystem):
                  wall_geometry_bodies: dict, brush_body_index: int,
                  tcp_body_index: int, X_BT: RigidTransform,
                  regions: WorkspaceRegions, geometry: PrimitiveGeometry, episode: EpisodeConfig,
-                 initial_settle_time: float, tray_pixels: np.ndarray | None = None):
+                 initial_settle_time: float, tray_pixels: np.ndarray | None = None,
+                 floor_depth: np.ndarray | None = None):
         super().__init__()
         # The image pixels over the tray floor (bin_check.TrayPixels), where the bin check
-        # looks; None: the whole image.
+        # looks; None: the whole image. The depth each pixel reads on the bare floor
+        # (bin_check.FloorDepth), for the occupied pixels; None: none are counted.
         self._tray_pixels = tray_pixels
+        self._floor_depth = floor_depth
         self._pieces = list(pieces)
         self._finger_geometries = set(finger_geometries)
         # What the fingers' contacts are read against, by geometry: the pieces, and the tray
@@ -183,6 +189,8 @@ class Planner(LeafSystem):
         self._gripper_width = self.DeclareVectorInputPort("gripper_width", 1)
         self._action = self.DeclareAbstractInputPort("action", AbstractValue.Make(object()))
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
+        self._depth_image = self.DeclareAbstractInputPort(
+            "depth_image", AbstractValue.Make(ImageDepth32F()))
         self._classes = tuple(sorted(geometry.bin_centers))
 
         initial = PlannerState(
@@ -285,7 +293,7 @@ class Planner(LeafSystem):
         if (state.tray_before is not None and state.bin_check is None and carry is not None
                 and time >= carry[1]):
             check = CheckBin(state.action.target_bin, self._classes, state.tray_before,
-                             ViewTray(self._detections.Eval(context), self._tray_pixels),
+                             self._ViewTray(context),
                              self._episode.bin_check)
             updates["bin_check"] = check
             if check.bin != state.action.target_bin:
@@ -373,7 +381,7 @@ class Planner(LeafSystem):
         if isinstance(action, GraspAction):
             plan = PlanGrasp(action, time, state.X_WT_hold, self._geometry)
             if self._episode.bin_check.enabled and self._detections.HasValue(context):
-                tray_before = ViewTray(self._detections.Eval(context), self._tray_pixels)
+                tray_before = self._ViewTray(context)
         else:
             X_WBrush = poses[self._brush_body_index]
             if X_WBrush.rotation().matrix()[2, 2] < BRUSH_STANDING_COSINE:
@@ -391,6 +399,16 @@ class Planner(LeafSystem):
             forces_by_body=(), tracking_error=0.0, clear_attempts=0,
             tray_before=tray_before, bin_check=None,
         )
+
+    def _ViewTray(self, context) -> TrayView:
+        """The bin check's look at the tray: the detections, and the occupied pixels where
+        the depth image is connected."""
+        occupied = None
+        if self._floor_depth is not None and self._depth_image.HasValue(context):
+            depth = self._depth_image.Eval(context).data
+            occupied = Occupied(depth, self._floor_depth,
+                                self._episode.bin_check.occupied_height)
+        return ViewTray(self._detections.Eval(context), self._tray_pixels, occupied)
 
     def _FollowClear(self, context, state: PlannerState) -> PlannerState:
         """Follows the clear's plan; then settles as after an action (nothing to judge)."""
@@ -472,6 +490,8 @@ class Planner(LeafSystem):
             tray_area_lost=dict(state.bin_check.area_lost) if state.bin_check else {},
             checked_bin=state.bin_check.bin if state.bin_check else None,
             tray_median_area=state.bin_check.median_area if state.bin_check else None,
+            tray_unseen_area_lost=(state.bin_check.unseen_area_lost if state.bin_check
+                                   else None),
         )
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":

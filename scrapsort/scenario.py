@@ -294,6 +294,16 @@ class BinCheckConfig:
     # multi-picks of the centred grasps into returns and no piece went into a wrong bin.
     return_mixed: bool = True
     mixed_fraction: float = 0.75
+    # A piece no mask covered went with the grasp: the tray's occupied area (the depth
+    # image's pixels at least ``occupied_height`` above the floor, m) fell by at least
+    # ``unseen_fraction`` of the median detection's area more than the classes' areas did.
+    # With ``return_unseen`` the pieces go back over the tray: the missed one's class is
+    # unknown. Ground-truth masks miss no piece, so this acts on a trained detector's misses.
+    # The pieces stand 2.5-10 mm off the floor (a few flat ones less): at 2 mm about 97% of
+    # their pixels count, and the bare floor none (the simulated depth is exact).
+    return_unseen: bool = True
+    unseen_fraction: float = 0.5
+    occupied_height: float = 0.002
 
 
 @dataclasses.dataclass
@@ -537,6 +547,9 @@ def ValidateScenario(scenario: Scenario) -> None:
     if not 0.0 <= check.kept_fraction <= check.lost_fraction or check.mixed_fraction < 0.0:
         raise UserInputError("episode.bin_check: kept_fraction must be within 0 and "
                              "lost_fraction, and mixed_fraction 0 or more")
+    if not (check.unseen_fraction > 0.0 and check.occupied_height > 0.0):
+        raise UserInputError("episode.bin_check: unseen_fraction and occupied_height must be "
+                             "positive")
     if scenario.episode.max_actions < 1:
         raise UserInputError("episode.max_actions must be at least 1")
     motion = scenario.motion

@@ -7,7 +7,15 @@ from pydrake.math import RigidTransform
 from diagrams.station import CameraIntrinsics, StationLayoutFromScenario
 from perception.camera_geometry import CameraModel
 from perception.detections import BoundingBox, Detection
-from planning.bin_check import BACK_TO_TRAY, CheckBin, TrayPixels, TrayView, ViewTray
+from planning.bin_check import (
+    BACK_TO_TRAY,
+    CheckBin,
+    FloorDepth,
+    Occupied,
+    TrayPixels,
+    TrayView,
+    ViewTray,
+)
 from planning.motion import TopDownGripperPose
 from planning.policies.base import WorkspaceBounds
 from planning.primitives import PlanRedirect, PlanReturnToTray, PrimitiveGeometry
@@ -108,6 +116,60 @@ def test_the_bin_is_the_one_class_that_lost_a_piece_when_the_target_lost_none(af
     assert check.bin == bin_
     assert check.area_lost == {c: BEFORE.class_areas[c] - after.get(c, 0) for c in CLASSES}
     assert check.median_area == BEFORE.median_area
+
+
+def test_a_piece_no_mask_covered_going_with_the_grasp_sends_the_pieces_back():
+    # A detected Cu piece (100 px) and, touching it, a piece the detector missed (80 px);
+    # the depth image shows both standing on the floor, 1 m away, 10 mm high.
+    floor = np.ones((40, 40))
+    depth = floor.copy()
+    depth[0:10, 0:10] = 0.99
+    depth[0:10, 10:18] = 0.99
+    cu = _Detection("Cu", slice(0, 10), slice(0, 10))
+    other = _Detection("CuAl", slice(20, 30), slice(20, 30))  # Apart, and not lifted.
+    depth[20:30, 20:30] = 0.99
+    before = ViewTray([cu, other], occupied=Occupied(depth, floor, 0.004))
+    assert before.occupied_area == 280
+
+    def After(*lifted):
+        after = depth.copy()
+        for rows, columns in lifted:
+            after[rows, columns] = 1.0
+        return ViewTray([other], occupied=Occupied(after, floor, 0.004))
+
+    config = BinCheckConfig()
+    # Both went: 180 px of occupied floor cleared, 100 of them Cu's. The missed piece's 80
+    # px are at least half the median detection (100 px): back over the tray.
+    both = CheckBin("Cu", CLASSES, before, After((slice(0, 10), slice(0, 18))), config)
+    assert both.unseen_area_lost == 80 and both.bin == BACK_TO_TRAY
+    # The Cu piece alone went: nothing unexplained, the target's bin.
+    alone = CheckBin("Cu", CLASSES, before, After((slice(0, 10), slice(0, 10))), config)
+    assert alone.unseen_area_lost == 0 and alone.bin == "Cu"
+    # Switched off, or without a depth image, the target's bin as before.
+    off = BinCheckConfig(return_unseen=False)
+    assert CheckBin("Cu", CLASSES, before, After((slice(0, 10), slice(0, 18))), off).bin == "Cu"
+    blind = CheckBin("Cu", CLASSES, ViewTray([cu, other]), ViewTray([other]), config)
+    assert blind.unseen_area_lost is None and blind.bin == "Cu"
+    # Pixels lower than the occupied height (a flat shadow of noise) and no-return pixels
+    # (inf, 0) are not occupied.
+    flat = floor.copy()
+    flat[0, 0], flat[0, 1], flat[0, 2] = 0.998, np.inf, 0.0
+    assert not Occupied(flat, floor, 0.004).any()
+
+
+def test_the_floor_depth_is_what_the_camera_reads_on_the_bare_floor():
+    scenario = LoadScenario(name_or_file="default")
+    layout = StationLayoutFromScenario(scenario)
+    camera = CameraModel(intrinsics=CameraIntrinsics(scenario), X_WC=layout.X_WCamera)
+    workspace = WorkspaceBounds(center=tuple(scenario.tray.center),
+                                half_width=scenario.tray.inner_width / 2,
+                                floor_height=layout.tray_floor_height)
+    floor_depth = FloorDepth(camera, workspace)
+    assert floor_depth.shape == (camera.intrinsics.height(), camera.intrinsics.width())
+    # Back through the camera, every pixel's floor depth lands on the floor's plane.
+    v, u = np.mgrid[0:camera.intrinsics.height():37, 0:camera.intrinsics.width():41]
+    p_W = camera.PixelsToWorld(u.ravel(), v.ravel(), floor_depth[v, u].ravel())
+    assert np.allclose(p_W[:, 2], workspace.floor_height, atol=1e-9)
 
 
 def test_a_redirect_goes_by_way_of_home_to_the_new_bin_with_the_pads_closed_until_it():

@@ -235,6 +235,10 @@ def test_the_bin_check_returns_a_mixed_multi_pick_to_the_tray_when_asked(return_
     scene["episode"]["bin_check"] = {"return_mixed": return_mixed}
     (record,) = _Records(scene, tmp_path)
     assert min(record["tray_area_lost"].values()) > 200  # Both classes lost a piece.
+    # The depth image's occupied pixels are counted too; the masks (ground truth) explain
+    # all the area the tray lost, so no unseen piece is suspected.
+    assert record["tray_unseen_area_lost"] is not None
+    assert record["tray_unseen_area_lost"] < 0.5 * record["tray_median_area"]
     summary = json.loads((tmp_path / "summary.json").read_text())
     if not return_mixed:
         assert record["outcome"] == Outcome.MULTI_PICK.value and record["checked_bin"] == "Cu"
