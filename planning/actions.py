@@ -108,6 +108,9 @@ class ActionRecord:
     neighbour_contact_force: float = 0.0
     # Pieces moved by the action that were neither carried nor put into a bin.
     pieces_disturbed: list[str] = dataclasses.field(default_factory=list)
+    # Pieces between the pads at the top of the lift (grasps): two or more is a multi-pick,
+    # whether it went into a bin or back over the tray.
+    pieces_lifted: list[str] = dataclasses.field(default_factory=list)
     # Largest distance between the commanded and the actual tcp position, m.
     tracking_error: float = 0.0
     # Release retries (shakes) the grasp needed because a piece stayed on a pad.

@@ -485,6 +485,7 @@ class Planner(LeafSystem):
             slip_during_transport=_Rounded(state.slip),
             neighbour_contact_force=round(neighbour_force, 3),
             pieces_disturbed=[name for name in judgement.pieces_moved if name not in carried],
+            pieces_lifted=sorted(state.held_after_lift),
             tracking_error=round(state.tracking_error, 5),
             release_retries=state.release_retries,
             tray_area_lost=dict(state.bin_check.area_lost) if state.bin_check else {},

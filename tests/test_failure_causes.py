@@ -239,6 +239,7 @@ def test_the_bin_check_returns_a_mixed_multi_pick_to_the_tray_when_asked(return_
     # all the area the tray lost, so no unseen piece is suspected.
     assert record["tray_unseen_area_lost"] is not None
     assert record["tray_unseen_area_lost"] < 0.5 * record["tray_median_area"]
+    assert record["pieces_lifted"] == ["scrap_000", "scrap_001"]
     summary = json.loads((tmp_path / "summary.json").read_text())
     if not return_mixed:
         assert record["outcome"] == Outcome.MULTI_PICK.value and record["checked_bin"] == "Cu"
