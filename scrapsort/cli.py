@@ -95,8 +95,7 @@ def _EvaluateCommand(arguments: argparse.Namespace) -> int:
 def _TrainMaskRcnnCommand(arguments: argparse.Namespace) -> int:
     from perception.maskrcnn.train import TrainMaskRcnn
 
-    datasets = [pathlib.Path(folder) for folder in arguments.dataset]
-    status = TrainMaskRcnn(dataset=datasets[0] if len(datasets) == 1 else datasets,
+    status = TrainMaskRcnn(dataset=[pathlib.Path(folder) for folder in arguments.dataset],
                            config_name=arguments.config,
                            out=pathlib.Path(arguments.out), epochs=arguments.epochs,
                            seed=arguments.seed, threads=arguments.threads,

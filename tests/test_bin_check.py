@@ -63,13 +63,18 @@ def test_only_the_pixels_over_the_tray_count():
     assert Bin(tray) == "CuAl"
 
 
-def test_the_tray_pixels_are_the_tray_floor_seen_by_the_camera():
+def _DefaultCameraAndTray() -> tuple[CameraModel, WorkspaceBounds]:
+    """The default scenario's overhead camera and the tray's inner square."""
     scenario = LoadScenario(name_or_file="default")
     layout = StationLayoutFromScenario(scenario)
     camera = CameraModel(intrinsics=CameraIntrinsics(scenario), X_WC=layout.X_WCamera)
-    workspace = WorkspaceBounds(center=tuple(scenario.tray.center),
-                                half_width=scenario.tray.inner_width / 2,
-                                floor_height=layout.tray_floor_height)
+    return camera, WorkspaceBounds(center=tuple(scenario.tray.center),
+                                   half_width=scenario.tray.inner_width / 2,
+                                   floor_height=layout.tray_floor_height)
+
+
+def test_the_tray_pixels_are_the_tray_floor_seen_by_the_camera():
+    camera, workspace = _DefaultCameraAndTray()
     pixels = TrayPixels(camera, workspace)
     assert pixels.shape == (camera.intrinsics.height(), camera.intrinsics.width())
 
@@ -158,12 +163,7 @@ def test_a_piece_no_mask_covered_going_with_the_grasp_sends_the_pieces_back():
 
 
 def test_the_floor_depth_is_what_the_camera_reads_on_the_bare_floor():
-    scenario = LoadScenario(name_or_file="default")
-    layout = StationLayoutFromScenario(scenario)
-    camera = CameraModel(intrinsics=CameraIntrinsics(scenario), X_WC=layout.X_WCamera)
-    workspace = WorkspaceBounds(center=tuple(scenario.tray.center),
-                                half_width=scenario.tray.inner_width / 2,
-                                floor_height=layout.tray_floor_height)
+    camera, workspace = _DefaultCameraAndTray()
     floor_depth = FloorDepth(camera, workspace)
     assert floor_depth.shape == (camera.intrinsics.height(), camera.intrinsics.width())
     # Back through the camera, every pixel's floor depth lands on the floor's plane.
