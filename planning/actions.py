@@ -123,8 +123,8 @@ class ActionRecord:
     tray_area_lost: dict[str, int] = dataclasses.field(default_factory=dict)
     checked_bin: str | None = None
     tray_median_area: float | None = None
-    # The occupied area (depth image) the tray lost beyond what the classes' masks lost, px:
-    # a piece no mask covered went with the grasp (None: no depth image or no check).
+    # The area the tray lost where no mask was before the grasp, px (depth image, pixel by
+    # pixel): a piece no mask covered went with the grasp (None: no depth image or no check).
     tray_unseen_area_lost: int | None = None
 
 

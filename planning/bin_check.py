@@ -7,14 +7,15 @@ neighbour instead shows the neighbour's class losing a piece's area and the aime
 losing none. The piece is then released over its own class's bin. The check reads the
 detector's masks only (ground truth or Mask R-CNN alike), never the plant.
 
-Where the camera's depth image is connected, the check also counts the tray pixels that
-something stands on (``Occupied``): a piece the detector missed went with the grasp when the
-tray lost more occupied area than its masks explain, and with its class unknown the pieces
-go back over the tray.
+Where the camera's depth image is connected, the check counts pixel by pixel instead: the
+pixels inside each class's masks of the first look whose surface fell (something left
+there), and those outside every mask, where a piece the detector missed stood. When such a
+piece went with the grasp its class is unknown, and the pieces go back over the tray.
 """
 
 import dataclasses
 
+import cv2
 import numpy as np
 
 from perception.camera_geometry import CameraModel
@@ -29,13 +30,18 @@ BACK_TO_TRAY = "tray"
 @dataclasses.dataclass(frozen=True)
 class TrayView:
     """The tray's detections summed up: each class's mask area (the union of its masks), px,
-    and the median detection's area, px (0 with no detection)."""
+    and the median detection's area, px (0 with no detection); and, for the pixel-wise check,
+    each class's union mask itself and, with a depth image, each pixel's height above the
+    floor (both over the tray's pixels only)."""
 
     class_areas: dict[str, int]
     median_area: float
-    # Tray pixels the depth image shows something standing on (Occupied), px; None without
-    # a depth image.
-    occupied_area: int | None = None
+    # (H, W) bool, by class; compared by the areas above, not pixel by pixel.
+    class_masks: dict[str, np.ndarray] = dataclasses.field(default_factory=dict,
+                                                           compare=False)
+    # (H, W) float32, m: how far above the floor the depth image sees a surface (0 off the
+    # tray and where no surface returns); None without a depth image.
+    height: np.ndarray | None = dataclasses.field(default=None, compare=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,7 +50,7 @@ class BinCheck:
     negative when it grew, as when a lifted piece uncovers another), the classes that lost a
     piece, the bin to release over (BACK_TO_TRAY: back over the tray), and the median
     detection's area before the grasp (px), which the fractions of BinCheckConfig scale;
-    and the occupied area lost that no class's masks explain (px; None without depth)."""
+    and the area lost where no mask was before the grasp (px; None without depth)."""
 
     area_lost: dict[str, int]
     lifted_classes: tuple[str, ...]
@@ -84,32 +90,54 @@ def FloorDepth(camera: CameraModel, workspace: WorkspaceBounds) -> np.ndarray:
     return _FloorSight(camera, workspace)[0]
 
 
-def Occupied(depth: np.ndarray, floor_depth: np.ndarray, min_height: float) -> np.ndarray:
-    """(H, W) bool: the pixels where the depth image (m; no return reads inf or 0) shows a
-    surface at least ``min_height`` nearer than the floor: a piece, whether detected or not.
-    """
+def HeightAboveFloor(depth: np.ndarray, floor_depth: np.ndarray) -> np.ndarray:
+    """(H, W) float32: how far nearer than the bare floor (FloorDepth) the depth image (m; no
+    return reads inf or 0) sees a surface, m: the height of what stands there, roughly (the
+    camera looks almost straight down); 0 where nothing returns."""
     depth = np.asarray(depth, dtype=float).reshape(floor_depth.shape)
-    return np.isfinite(depth) & (depth > 0) & (depth <= floor_depth - min_height)
+    seen = np.isfinite(depth) & (depth > 0)
+    return np.where(seen, floor_depth - np.where(seen, depth, 0.0), 0.0).astype(np.float32)
 
 
 def ViewTray(detections: list[Detection], tray_pixels: np.ndarray | None = None,
-             occupied: np.ndarray | None = None) -> TrayView:
-    """The class areas and the median detection area of ``detections``, counting only their
-    pixels in ``tray_pixels`` (TrayPixels) when given, and only the detections with any there;
-    and the area of ``occupied`` (Occupied) there, when given.
+             height: np.ndarray | None = None) -> TrayView:
+    """The class areas, class masks and median detection area of ``detections``, counting
+    only their pixels in ``tray_pixels`` (TrayPixels) when given, and only the detections
+    with any there; and ``height`` (HeightAboveFloor) there, when given.
     """
     masks = [(detection.piece_class, detection.mask if tray_pixels is None
               else detection.mask & tray_pixels) for detection in detections]
     masks = [(piece_class, mask) for piece_class, mask in masks if mask.any()]
-    areas: dict[str, int] = {}
-    for piece_class in sorted({piece_class for piece_class, _ in masks}):
-        union = np.logical_or.reduce([mask for c, mask in masks if c == piece_class])
-        areas[piece_class] = int(union.sum())
+    unions = {piece_class: np.logical_or.reduce([mask for c, mask in masks if c == piece_class])
+              for piece_class in sorted({piece_class for piece_class, _ in masks})}
     median = float(np.median([mask.sum() for _, mask in masks])) if masks else 0.0
-    occupied_area = None
-    if occupied is not None:
-        occupied_area = int((occupied if tray_pixels is None else occupied & tray_pixels).sum())
-    return TrayView(class_areas=areas, median_area=median, occupied_area=occupied_area)
+    if height is not None and tray_pixels is not None:
+        height = np.where(tray_pixels, height, 0.0).astype(np.float32)
+    return TrayView(class_areas={c: int(union.sum()) for c, union in unions.items()},
+                    median_area=median, class_masks=unions, height=height)
+
+
+def _HeightLost(before: TrayView, after: TrayView, classes: tuple[str, ...],
+                config: BinCheckConfig) -> tuple[dict[str, int], int]:
+    """Pixel by pixel, from the depth image: each class's area lost, px, counted in its
+    masks before the grasp (grown by ``config.mask_margin`` px) as the pixels whose surface
+    fell by ``config.height_change`` or more less those whose surface rose as much (a piece
+    sliding in); and the same count where no mask was. A piece uncovered by the one lifted
+    off it stands lower than that one did, so a heap loses its top piece's area too, and
+    the detections of the second look (which find pieces the first one missed) play no
+    part."""
+    fell = before.height - after.height >= config.height_change
+    rose = after.height - before.height >= config.height_change
+    kernel = np.ones((2 * config.mask_margin + 1,) * 2, np.uint8)
+    regions = {c: cv2.dilate(before.class_masks[c].astype(np.uint8), kernel).astype(bool)
+               for c in before.class_masks}
+    masked = np.logical_or.reduce(list(regions.values())) if regions else np.zeros_like(fell)
+
+    def Lost(region: np.ndarray) -> int:
+        return int((fell & region).sum()) - int((rose & region).sum())
+
+    lost = {c: Lost(regions[c]) if c in regions else 0 for c in classes}
+    return lost, Lost(~masked)
 
 
 def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after: TrayView,
@@ -121,11 +149,16 @@ def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after:
     ``config.return_mixed`` and every class lost at least ``config.mixed_fraction`` of the
     median area: then BACK_TO_TRAY.
 
-    With both views' occupied areas (a depth image), the occupied area lost beyond what the
-    classes lost (each at least 0) is a piece no mask covered; at least
-    ``config.unseen_fraction`` of the median area of it, with ``config.return_unseen``, also
-    sends the pieces BACK_TO_TRAY: one of them is of a class nobody saw."""
-    lost = {c: before.class_areas.get(c, 0) - after.class_areas.get(c, 0) for c in classes}
+    With both views' heights (a depth image), the areas lost are counted pixel by pixel in
+    the masks of the first look (_HeightLost), and at least ``config.unseen_fraction`` of
+    the median area lost where no mask was is a piece the detector missed: with
+    ``config.return_unseen`` it also sends the pieces BACK_TO_TRAY, as one of them is of a
+    class nobody saw. Without depth the areas lost are the class areas' differences."""
+    unseen = None
+    if before.height is not None and after.height is not None:
+        lost, unseen = _HeightLost(before, after, classes, config)
+    else:
+        lost = {c: before.class_areas.get(c, 0) - after.class_areas.get(c, 0) for c in classes}
     lifted = tuple(c for c in classes if lost[c] >= config.lost_fraction * before.median_area)
     chosen = target_bin
     if (len(lifted) == 1 and lifted[0] != target_bin
@@ -134,12 +167,8 @@ def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after:
     if config.return_mixed and classes and all(
             lost[c] >= config.mixed_fraction * before.median_area for c in classes):
         chosen = BACK_TO_TRAY
-    unseen = None
-    if before.occupied_area is not None and after.occupied_area is not None:
-        unseen = (before.occupied_area - after.occupied_area
-                  - sum(max(0, value) for value in lost.values()))
-        if (config.return_unseen and before.median_area > 0
-                and unseen >= config.unseen_fraction * before.median_area):
-            chosen = BACK_TO_TRAY
+    if (unseen is not None and config.return_unseen and before.median_area > 0
+            and unseen >= config.unseen_fraction * before.median_area):
+        chosen = BACK_TO_TRAY
     return BinCheck(area_lost=lost, lifted_classes=lifted, bin=chosen,
                     median_area=before.median_area, unseen_area_lost=unseen)

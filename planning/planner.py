@@ -28,7 +28,14 @@ from planning.actions import (
     GripperClear,
     Outcome,
 )
-from planning.bin_check import BACK_TO_TRAY, BinCheck, CheckBin, Occupied, TrayView, ViewTray
+from planning.bin_check import (
+    BACK_TO_TRAY,
+    BinCheck,
+    CheckBin,
+    HeightAboveFloor,
+    TrayView,
+    ViewTray,
+)
 from planning.judge import (
     HELD,
     TRAY,
@@ -143,7 +150,7 @@ class Planner(LeafSystem):
         detections: list[Detection], the policy's; read when a grasp begins and at the end of
             its carry (episode.bin_check); optional: unconnected, no check runs.
         depth_image: ImageDepth32F, the camera's, read with the detections by the bin check
-            to count the tray's occupied pixels (with ``floor_depth``); optional.
+            to count the tray's pixels by height (with ``floor_depth``); optional.
     Output ports:
         X_WT_desired: the commanded tcp pose (RigidTransform).
         gripper_command: the commanded pad opening, m.
@@ -160,7 +167,7 @@ class Planner(LeafSystem):
         super().__init__()
         # The image pixels over the tray floor (bin_check.TrayPixels), where the bin check
         # looks; None: the whole image. The depth each pixel reads on the bare floor
-        # (bin_check.FloorDepth), for the occupied pixels; None: none are counted.
+        # (bin_check.FloorDepth), for the heights; None: the check counts mask areas only.
         self._tray_pixels = tray_pixels
         self._floor_depth = floor_depth
         self._pieces = list(pieces)
@@ -401,14 +408,12 @@ class Planner(LeafSystem):
         )
 
     def _ViewTray(self, context) -> TrayView:
-        """The bin check's look at the tray: the detections, and the occupied pixels where
-        the depth image is connected."""
-        occupied = None
+        """The bin check's look at the tray: the detections, and the heights above the floor
+        where the depth image is connected."""
+        height = None
         if self._floor_depth is not None and self._depth_image.HasValue(context):
-            depth = self._depth_image.Eval(context).data
-            occupied = Occupied(depth, self._floor_depth,
-                                self._episode.bin_check.occupied_height)
-        return ViewTray(self._detections.Eval(context), self._tray_pixels, occupied)
+            height = HeightAboveFloor(self._depth_image.Eval(context).data, self._floor_depth)
+        return ViewTray(self._detections.Eval(context), self._tray_pixels, height)
 
     def _FollowClear(self, context, state: PlannerState) -> PlannerState:
         """Follows the clear's plan; then settles as after an action (nothing to judge)."""

@@ -294,16 +294,19 @@ class BinCheckConfig:
     # multi-picks of the centred grasps into returns and no piece went into a wrong bin.
     return_mixed: bool = True
     mixed_fraction: float = 0.75
-    # A piece no mask covered went with the grasp: the tray's occupied area (the depth
-    # image's pixels at least ``occupied_height`` above the floor, m) fell by at least
-    # ``unseen_fraction`` of the median detection's area more than the classes' areas did.
-    # With ``return_unseen`` the pieces go back over the tray: the missed one's class is
-    # unknown. Ground-truth masks miss no piece, so this acts on a trained detector's misses.
-    # The pieces stand 2.5-10 mm off the floor (a few flat ones less): at 2 mm about 97% of
-    # their pixels count, and the bare floor none (the simulated depth is exact).
+    # With the camera's depth image the areas lost are counted pixel by pixel, in the masks
+    # of the look before the grasp, grown by ``mask_margin`` px (a trained detector's mask
+    # edges are a pixel or two off): the pixels whose surface fell by ``height_change`` (m)
+    # or more, less those where it rose as much. The pieces stand 2.5-10 mm off the floor (a
+    # few flat ones less) and the simulated depth is exact.
+    height_change: float = 0.002
+    mask_margin: int = 2
+    # A piece no mask covered went with the grasp: the area lost where no mask was is at
+    # least ``unseen_fraction`` of the median detection's area. With ``return_unseen`` the
+    # pieces go back over the tray: the missed one's class is unknown. Ground-truth masks
+    # miss no piece, so this acts on a trained detector's misses.
     return_unseen: bool = True
     unseen_fraction: float = 0.5
-    occupied_height: float = 0.002
 
 
 @dataclasses.dataclass
@@ -547,9 +550,10 @@ def ValidateScenario(scenario: Scenario) -> None:
     if not 0.0 <= check.kept_fraction <= check.lost_fraction or check.mixed_fraction < 0.0:
         raise UserInputError("episode.bin_check: kept_fraction must be within 0 and "
                              "lost_fraction, and mixed_fraction 0 or more")
-    if not (check.unseen_fraction > 0.0 and check.occupied_height > 0.0):
-        raise UserInputError("episode.bin_check: unseen_fraction and occupied_height must be "
-                             "positive")
+    if not (check.unseen_fraction > 0.0 and check.height_change > 0.0
+            and check.mask_margin >= 0):
+        raise UserInputError("episode.bin_check: unseen_fraction and height_change must be "
+                             "positive, and mask_margin 0 or more")
     if scenario.episode.max_actions < 1:
         raise UserInputError("episode.max_actions must be at least 1")
     motion = scenario.motion

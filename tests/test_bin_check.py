@@ -11,7 +11,7 @@ from planning.bin_check import (
     BACK_TO_TRAY,
     CheckBin,
     FloorDepth,
-    Occupied,
+    HeightAboveFloor,
     TrayPixels,
     TrayView,
     ViewTray,
@@ -123,43 +123,80 @@ def test_the_bin_is_the_one_class_that_lost_a_piece_when_the_target_lost_none(af
     assert check.median_area == BEFORE.median_area
 
 
+def _Heights(*pieces) -> np.ndarray:
+    """The height above the floor of a 40 x 40 image, m: each piece given as (rows,
+    columns, height) stands that high there (later ones on top)."""
+    height = np.zeros((40, 40), np.float32)
+    for rows, columns, piece_height in pieces:
+        height[rows, columns] = piece_height
+    return height
+
+
+# A detected Cu piece (100 px), touching it a piece the detector missed (80 px), and apart
+# a detected CuAl piece (100 px); all 10 mm high.
+CU = (slice(0, 10), slice(0, 10), 0.01)
+MISSED = (slice(0, 10), slice(10, 18), 0.01)
+CUAL = (slice(20, 30), slice(20, 30), 0.01)
+
+
 def test_a_piece_no_mask_covered_going_with_the_grasp_sends_the_pieces_back():
-    # A detected Cu piece (100 px) and, touching it, a piece the detector missed (80 px);
-    # the depth image shows both standing on the floor, 1 m away, 10 mm high.
+    cu, cual = _Detection("Cu", *CU[:2]), _Detection("CuAl", *CUAL[:2])
+    before = ViewTray([cu, cual], height=_Heights(CU, MISSED, CUAL))
+    config = BinCheckConfig(mask_margin=0)
+    # Both went: 180 px of floor cleared, 100 of them in Cu's mask. The missed piece's 80 px
+    # are at least half the median detection (100 px): back over the tray.
+    both = CheckBin("Cu", CLASSES, before, ViewTray([cual], height=_Heights(CUAL)), config)
+    assert both.area_lost == {"Cu": 100, "CuAl": 0} and both.unseen_area_lost == 80
+    assert both.bin == BACK_TO_TRAY
+    # The Cu piece alone went: nothing lost outside the masks, the target's bin.
+    after = _Heights(MISSED, CUAL)
+    alone = CheckBin("Cu", CLASSES, before, ViewTray([cual], height=after), config)
+    assert alone.unseen_area_lost == 0 and alone.bin == "Cu"
+    # The second look finds the missed piece and calls it Cu. The class areas then say Cu
+    # lost only 20 px, but pixel by pixel the lifted piece's 100 px still count.
+    found = _Detection("Cu", *MISSED[:2])
+    again = CheckBin("Cu", CLASSES, before, ViewTray([cual, found], height=after), config)
+    assert again.area_lost == alone.area_lost and again.bin == "Cu"
+    # Switched off, or without a depth image, the target's bin as before.
+    off = BinCheckConfig(mask_margin=0, return_unseen=False)
+    assert CheckBin("Cu", CLASSES, before, ViewTray([cual], height=_Heights(CUAL)),
+                    off).bin == "Cu"
+    blind = CheckBin("Cu", CLASSES, ViewTray([cu, cual]), ViewTray([cual]), config)
+    assert blind.unseen_area_lost is None and blind.bin == "Cu"
+    assert blind.area_lost == {"Cu": 100, "CuAl": 0}  # The class areas' differences.
+
+
+def test_pixel_by_pixel_a_mask_edge_a_sliding_piece_and_a_heap_count_as_they_should():
+    cu, cual = _Detection("Cu", *CU[:2]), _Detection("CuAl", *CUAL[:2])
+    # A mask a pixel short of its piece's edge: the margin (2 px, the default) covers it.
+    piece = (slice(0, 11), slice(0, 11), 0.01)
+    before = ViewTray([cu, cual], height=_Heights(piece, CUAL))
+    lifted = CheckBin("Cu", CLASSES, before, ViewTray([cual], height=_Heights(CUAL)),
+                      BinCheckConfig())
+    assert lifted.area_lost == {"Cu": 121, "CuAl": 0} and lifted.unseen_area_lost == 0
+    # The missed piece slid 3 px when the Cu piece went: what it left and what it covered
+    # cancel, and nothing was lost where no mask was.
+    before = ViewTray([cu, cual], height=_Heights(CU, (slice(0, 10), slice(14, 22), 0.01),
+                                                  CUAL))
+    slid = _Heights((slice(0, 10), slice(17, 25), 0.01), CUAL)
+    check = CheckBin("Cu", CLASSES, before, ViewTray([cual], height=slid), BinCheckConfig())
+    assert check.unseen_area_lost == 0 and check.bin == "Cu"
+    # A CuAl piece lying half on the Cu one (5 mm more where they overlap), lifted: where it
+    # lay on Cu the surface fell to the Cu piece's top, and its whole mask counts as lost.
+    on_top = (slice(5, 15), slice(0, 10), 0.015)
+    top = _Detection("CuAl", *on_top[:2])
+    cu_seen = _Detection("Cu", slice(0, 5), slice(0, 10))
+    before = ViewTray([cu_seen, top], height=_Heights(CU, on_top))
+    check = CheckBin("Cu", CLASSES, before, ViewTray([cu], height=_Heights(CU)),
+                     BinCheckConfig(mask_margin=0))
+    assert check.area_lost == {"Cu": 0, "CuAl": 100} and check.bin == "CuAl"
+    # The heights from a depth image: 1 mm above a floor 1 m away, and pixels with no return
+    # read as the floor.
     floor = np.ones((40, 40))
     depth = floor.copy()
-    depth[0:10, 0:10] = 0.99
-    depth[0:10, 10:18] = 0.99
-    cu = _Detection("Cu", slice(0, 10), slice(0, 10))
-    other = _Detection("CuAl", slice(20, 30), slice(20, 30))  # Apart, and not lifted.
-    depth[20:30, 20:30] = 0.99
-    before = ViewTray([cu, other], occupied=Occupied(depth, floor, 0.004))
-    assert before.occupied_area == 280
-
-    def After(*lifted):
-        after = depth.copy()
-        for rows, columns in lifted:
-            after[rows, columns] = 1.0
-        return ViewTray([other], occupied=Occupied(after, floor, 0.004))
-
-    config = BinCheckConfig()
-    # Both went: 180 px of occupied floor cleared, 100 of them Cu's. The missed piece's 80
-    # px are at least half the median detection (100 px): back over the tray.
-    both = CheckBin("Cu", CLASSES, before, After((slice(0, 10), slice(0, 18))), config)
-    assert both.unseen_area_lost == 80 and both.bin == BACK_TO_TRAY
-    # The Cu piece alone went: nothing unexplained, the target's bin.
-    alone = CheckBin("Cu", CLASSES, before, After((slice(0, 10), slice(0, 10))), config)
-    assert alone.unseen_area_lost == 0 and alone.bin == "Cu"
-    # Switched off, or without a depth image, the target's bin as before.
-    off = BinCheckConfig(return_unseen=False)
-    assert CheckBin("Cu", CLASSES, before, After((slice(0, 10), slice(0, 18))), off).bin == "Cu"
-    blind = CheckBin("Cu", CLASSES, ViewTray([cu, other]), ViewTray([other]), config)
-    assert blind.unseen_area_lost is None and blind.bin == "Cu"
-    # Pixels lower than the occupied height (a flat shadow of noise) and no-return pixels
-    # (inf, 0) are not occupied.
-    flat = floor.copy()
-    flat[0, 0], flat[0, 1], flat[0, 2] = 0.998, np.inf, 0.0
-    assert not Occupied(flat, floor, 0.004).any()
+    depth[0, 0], depth[0, 1], depth[0, 2] = 0.999, np.inf, 0.0
+    height = HeightAboveFloor(depth, floor)
+    assert height[0, 0] == pytest.approx(0.001) and not height[0, 1:].any()
 
 
 def test_the_floor_depth_is_what_the_camera_reads_on_the_bare_floor():

@@ -235,8 +235,8 @@ def test_the_bin_check_returns_a_mixed_multi_pick_to_the_tray_when_asked(return_
     scene["episode"]["bin_check"] = {"return_mixed": return_mixed}
     (record,) = _Records(scene, tmp_path)
     assert min(record["tray_area_lost"].values()) > 200  # Both classes lost a piece.
-    # The depth image's occupied pixels are counted too; the masks (ground truth) explain
-    # all the area the tray lost, so no unseen piece is suspected.
+    # With the depth image the areas are counted pixel by pixel; the masks (ground truth)
+    # cover all the area the tray lost, so no unseen piece is suspected.
     assert record["tray_unseen_area_lost"] is not None
     assert record["tray_unseen_area_lost"] < 0.5 * record["tray_median_area"]
     assert record["pieces_lifted"] == ["scrap_000", "scrap_001"]
