@@ -112,6 +112,36 @@ def _BinCheckStats(grasps: list[dict]) -> dict[str, int]:
             "returned_to_tray": sum(1 for r in grasps if r.get("checked_bin") == BACK_TO_TRAY)}
 
 
+def _LiftedStats(finished) -> dict:
+    """What the grasps that the bin check sent back to the tray, and the multi-picks that went
+    into bins, held (the records' ``pieces_lifted``, by summary.json's ``piece_classes``):
+    returns of pieces of two classes or all of another class than the target's (each kept a
+    piece out of a wrong bin), and returns of the target's class only or of nothing (an
+    action for nothing); multi-picks into bins of one class and of two (a wrong piece).
+    Grasps of episodes or records written before those fields count in ``grasps_unread``."""
+    returns = {"mixed": 0, "other_class": 0, "target_class_only": 0, "nothing": 0}
+    into_bins = {"one_class": 0, "mixed": 0}
+    unread = 0
+    for episode in finished:
+        classes = episode.summary.get("piece_classes")
+        for record in episode.records:
+            if record["action_type"] != "grasp":
+                continue
+            if not classes or "pieces_lifted" not in record:
+                unread += 1
+                continue
+            held = {classes[name] for name in record["pieces_lifted"]}
+            if record.get("checked_bin") == BACK_TO_TRAY:
+                target = record["parameters"].get("target_bin")
+                key = ("nothing" if not held else "mixed" if len(held) > 1
+                       else "target_class_only" if held == {target} else "other_class")
+                returns[key] += 1
+            elif len(record["pieces_lifted"]) > 1 and record["pieces_into_bins"]:
+                into_bins["mixed" if len(held) > 1 else "one_class"] += 1
+    return {"returned_to_tray": returns, "multi_picks_into_bins": into_bins,
+            "grasps_unread": unread}
+
+
 def _ClearStats(finished) -> dict[str, int]:
     """The gripper clears between actions (summary.json's ``gripper_clears``): how many, the
     pieces they took over a bin, those that ended in one and those still on the gripper."""
@@ -192,6 +222,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         "failure_cause_rates_per_action": {c: _Rate(n, len(records)) for c, n in causes.items()},
         "gripper_clears": _ClearStats(finished),
         "bin_checks": _BinCheckStats(grasps),
+        "lifted": _LiftedStats(finished),
         "bin_contents": bins,
         "purity_per_bin": purity,
         "recovery_per_class": recovery,

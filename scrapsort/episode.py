@@ -63,6 +63,8 @@ class EpisodeSummary:
     bin_contents: dict[str, dict[str, int]] = dataclasses.field(default_factory=dict)
     # Pieces of each class in the episode.
     pieces_per_class: dict[str, int] = dataclasses.field(default_factory=dict)
+    # Each piece's class, by name: what the records' piece lists (pieces_lifted) held.
+    piece_classes: dict[str, str] = dataclasses.field(default_factory=dict)
     # Mean share of the pieces asleep (diagrams/sleeping.py), None with sleeping off.
     sleeping_fraction: float | None = None
     # Times a piece's spin was cut to max_piece_angular_speed (diagrams/spin_limit.py), and the
@@ -237,6 +239,7 @@ def _Summarize(scenario: Scenario, records: tuple[ActionRecord, ...], tracked_pi
                                  / len(successful), 3) if successful else None),
         bin_contents=_BinContents(tracked_pieces, locations),
         pieces_per_class=_CountByClass(tracked_pieces),
+        piece_classes={piece.name: piece.piece_class for piece in tracked_pieces},
     )
 
 

@@ -108,6 +108,13 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
              "gripper</th>" + "".join(
                  f"<td>{c['clears']}: {c['pieces_into_bins']} / {c['still_held']}</td>"
                  for c in (a["gripper_clears"] for a in analyses)) + "</tr>")
+    rows += ("<tr><th>returned to the tray holding two classes / another class / the "
+             "target's only / nothing; multi-picks into bins of one class / of two</th>"
+             + "".join(f"<td>{r['mixed']} / {r['other_class']} / {r['target_class_only']} / "
+                       f"{r['nothing']}; {m['one_class']} / {m['mixed']}</td>"
+                       for r, m in ((a["lifted"]["returned_to_tray"],
+                                     a["lifted"]["multi_picks_into_bins"])
+                                    for a in analyses)) + "</tr>")
     purity_classes = sorted({c for a in analyses for c in a["purity_per_bin"]})
     rows += "".join(
         f"<tr><th>purity of bin {e(c)}</th>"

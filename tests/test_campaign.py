@@ -175,6 +175,39 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     assert a["grasp_failure_causes_by_width_at_close"]["0.5-6 mm"]["wrong_bin"] == 1
 
 
+def test_analysis_counts_what_the_returns_and_the_multi_picks_held(fixed_campaign):
+    # The fixed campaign's records predate pieces_lifted: its five grasps are unread.
+    assert Analyze(fixed_campaign)["lifted"]["grasps_unread"] == 5
+    # An episode of four pieces, a and b Cu, c and d CuAl, aiming every grasp at Cu.
+    folder = fixed_campaign / "episodes" / "seed_000002"
+    (folder / "error.json").unlink()
+
+    def Grasp(index, outcome, lifted, checked, into=None):
+        return {**_Record(index, "grasp", outcome), "pieces_lifted": lifted,
+                "checked_bin": checked, "pieces_into_bins": into or {}}
+
+    records = [
+        Grasp(0, "returned_to_tray", ["a", "c"], "tray"),  # Two classes: a wrong piece saved.
+        Grasp(1, "returned_to_tray", ["c"], "tray"),  # CuAl alone, aimed at Cu: saved too.
+        Grasp(2, "returned_to_tray", ["a"], "tray"),  # The target's class only: for nothing.
+        Grasp(3, "returned_to_tray", [], "tray"),  # Nothing held: for nothing.
+        Grasp(4, "multi_pick", ["a", "b"], "Cu", {"a": "Cu", "b": "Cu"}),
+        Grasp(5, "multi_pick", ["b", "d"], "Cu", {"b": "Cu", "d": "Cu"}),
+        Grasp(6, "sorted_correctly", ["b"], "Cu", {"b": "Cu"}),
+    ]
+    (folder / "summary.json").write_text(json.dumps({
+        "actions": 7, "grasps": 7, "pushes": 0, "pieces_total": 4,
+        "pieces_sorted_correctly": 2, "pieces_in_wrong_bin": 1, "pieces_left": 0,
+        "end_reason": "workspace_empty", "sim_time_s": 10.0, "real_time_factor": 1.0,
+        "piece_classes": {"a": "Cu", "b": "Cu", "c": "CuAl", "d": "CuAl"}}))
+    (folder / "episode.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    assert Analyze(fixed_campaign)["lifted"] == {
+        "returned_to_tray": {"mixed": 1, "other_class": 1, "target_class_only": 1,
+                             "nothing": 1},
+        "multi_picks_into_bins": {"one_class": 1, "mixed": 1},
+        "grasps_unread": 5}
+
+
 def test_report_links_resolve_to_files(fixed_campaign, tmp_path):
     analysis = Analyze(fixed_campaign)
     out = tmp_path / "report"
