@@ -24,6 +24,11 @@ from models.robot import TCP_FRAME_NAME
 from models.scrap.generator import GenerateScrapPieces, ScrapPiece
 from perception.camera_geometry import CameraModel
 from perception.ground_truth import GroundTruthDetector
+from perception.maskrcnn.aluminium_check import (
+    AluminiumCheckedPredictor,
+    AluminiumCheckPath,
+    LoadAluminiumCheck,
+)
 from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
 from perception.predictor_system import PredictorDetector
 from planning.bin_check import FloorDepth, TrayPixels
@@ -139,10 +144,13 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     camera = CameraModel(intrinsics=CameraIntrinsics(scenario), X_WC=layout.X_WCamera)
 
     if scenario.perception.detector == "maskrcnn":
+        checkpoint = (ShippedCheckpoint() if not scenario.perception.checkpoint
+                      else pathlib.Path(scenario.perception.checkpoint))
         predictor = MaskRcnnPredictor.Load(
-            ShippedCheckpoint() if not scenario.perception.checkpoint
-            else pathlib.Path(scenario.perception.checkpoint),
-            expected_classes=tuple(b.piece_class for b in scenario.bins))
+            checkpoint, expected_classes=tuple(b.piece_class for b in scenario.bins))
+        if scenario.perception.aluminium_check:
+            predictor = AluminiumCheckedPredictor(predictor, LoadAluminiumCheck(
+                AluminiumCheckPath(scenario.perception.aluminium_check), checkpoint))
         detector = builder.AddNamedSystem("perception", PredictorDetector(predictor))
         builder.Connect(station.GetOutputPort("camera.rgb_image"), detector.get_input_port())
     else:

@@ -4,7 +4,8 @@
                     [--out DIR] [--set YAML]
   scrapsort dataset --scenario NAME --images N --seed S --out DIR
   scrapsort evaluate --model {color,svm-hsv,svm-rgb,maskrcnn} --dataset DIR [--train DIR]
-                     [--load-model FILE] [--out DIR]
+                     [--load-model FILE] [--aluminium-check FILE] [--out DIR]
+  scrapsort fit-aluminium-check --dataset DIR [--dataset DIR2] [--load-model CKPT] --out FILE
   scrapsort train-maskrcnn --dataset DIR --config {default,paper,tiny} --out DIR [--epochs N]
                            [--seed S] [--threads T] [--init CKPT]
   scrapsort train-gn --scenario NAME --config {default,tiny,paper} --out DIR --grasps N
@@ -87,8 +88,31 @@ def _EvaluateCommand(arguments: argparse.Namespace) -> int:
         train_dataset=pathlib.Path(arguments.train) if arguments.train else None,
         out=pathlib.Path(arguments.out) if arguments.out else None,
         load_model=pathlib.Path(arguments.load_model) if arguments.load_model else None,
+        aluminium_check=(pathlib.Path(arguments.aluminium_check)
+                         if arguments.aluminium_check else None),
     )
     print(report.markdown)
+    return 0
+
+
+def _FitAluminiumCheckCommand(arguments: argparse.Namespace) -> int:
+    from perception.datasets.coco import LoadCocoSplit, MergeSplits
+    from perception.maskrcnn.aluminium_check import FitAluminiumCheck, SaveAluminiumCheck
+    from perception.maskrcnn.predictor import CheckpointPath, MaskRcnnPredictor
+
+    folders = [pathlib.Path(folder) for folder in arguments.dataset]
+    if len(set(folders)) != len(folders):
+        raise UserInputError("--dataset names the same folder twice")
+    splits = [LoadCocoSplit(folder, arguments.split) for folder in folders]
+    if any(sorted(split.classes) != sorted(splits[0].classes) for split in splits):
+        raise UserInputError("the --dataset folders have different classes")
+    checkpoint = CheckpointPath(arguments.load_model)
+    predictor = MaskRcnnPredictor.Load(checkpoint, expected_classes=tuple(splits[0].classes))
+    check = FitAluminiumCheck(predictor, MergeSplits(splits), checkpoint)
+    SaveAluminiumCheck(check, pathlib.Path(arguments.out))
+    print(json.dumps({"out": arguments.out, "max_saturation": check.max_saturation,
+                      "min_value": check.min_value, "min_fraction": check.min_fraction,
+                      **check.fit}, indent=2))
     return 0
 
 
@@ -238,8 +262,23 @@ def MakeParser() -> argparse.ArgumentParser:
                                           "(default: --dataset)")
     evaluate.add_argument("--load-model", help="a saved model file instead of fitting one "
                                                "(maskrcnn: a checkpoint; default: the shipped one)")
+    evaluate.add_argument("--aluminium-check", help="maskrcnn: a fitted aluminium check "
+                                                    "(fit-aluminium-check) for the Cu calls, "
+                                                    "or 'shipped'")
     evaluate.add_argument("--out", help="report folder (JSON, Markdown and the fitted model)")
     evaluate.set_defaults(handler=_EvaluateCommand)
+
+    fit_check = commands.add_parser(
+        "fit-aluminium-check", help="fit the check of Mask R-CNN's Cu calls for aluminium-"
+                                    "coloured pixels on labelled images")
+    fit_check.add_argument("--dataset", required=True, action="append",
+                           help="a Cu/CuAl dataset folder; repeat it for several")
+    fit_check.add_argument("--split", default="train", choices=("train", "test"),
+                           help="the split to fit on (default: train)")
+    fit_check.add_argument("--load-model", default="shipped",
+                           help="the Mask R-CNN checkpoint (default: the shipped one)")
+    fit_check.add_argument("--out", required=True, help="the check's JSON file")
+    fit_check.set_defaults(handler=_FitAluminiumCheckCommand)
 
     train = commands.add_parser(
         "train-maskrcnn", help="train Mask R-CNN on a dataset, from scratch or from --init "

@@ -27,10 +27,15 @@ def OpenRunFolder(out: pathlib.Path, arguments: dict, status_file: str, what: st
     return status_path
 
 
-def InitCheckpointDigest(path: pathlib.Path) -> str:
-    """A short SHA-256 of the ``--init`` checkpoint a run starts from, recorded in the run's
-    arguments so that a resume from another starting point is refused."""
+def FileDigest(path: pathlib.Path, what: str) -> str:
+    """A short SHA-256 of a file (``what`` names it in the error if it cannot be read)."""
     try:
         return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()[:20]
     except OSError as error:
-        raise UserInputError(f"cannot read --init checkpoint {path}: {error.strerror}") from None
+        raise UserInputError(f"cannot read {what} {path}: {error.strerror}") from None
+
+
+def InitCheckpointDigest(path: pathlib.Path) -> str:
+    """A short SHA-256 of the ``--init`` checkpoint a run starts from, recorded in the run's
+    arguments so that a resume from another starting point is refused."""
+    return FileDigest(path, "--init checkpoint")

@@ -346,6 +346,10 @@ class PerceptionConfig:
     detector: str = "ground_truth"
     # The Mask R-CNN checkpoint for "maskrcnn"; empty: the shipped default.
     checkpoint: str = ""
+    # For "maskrcnn": a fitted aluminium check of the Cu calls (`scrapsort
+    # fit-aluminium-check`; perception/maskrcnn/aluminium_check.py), a JSON file fitted for
+    # ``checkpoint``, or "shipped" for the one fitted for the shipped checkpoint; empty: none.
+    aluminium_check: str = ""
 
 
 @dataclasses.dataclass
@@ -524,6 +528,8 @@ def ValidateScenario(scenario: Scenario) -> None:
             len(scenario.pile.placements) != scenario.num_pieces
             or any(len(placement) != 3 for placement in scenario.pile.placements)):
         raise UserInputError("pile.placements needs one [x, y, yaw] per piece for kind 'placed'")
+    if scenario.perception.aluminium_check and scenario.perception.detector != "maskrcnn":
+        raise UserInputError("perception.aluminium_check is for the maskrcnn detector")
     if scenario.perception.detector not in ("ground_truth", "maskrcnn"):
         raise UserInputError(f"perception.detector: '{scenario.perception.detector}' is not "
                              "'ground_truth' or 'maskrcnn'")

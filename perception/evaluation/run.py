@@ -106,9 +106,12 @@ def MarkdownTable(reports: list[EvaluationReport], focus_class: str | None = Non
 
 
 def RunEvaluation(*, model: str, dataset: pathlib.Path, train_dataset: pathlib.Path | None,
-                  out: pathlib.Path | None, load_model: pathlib.Path | None = None
-                  ) -> EvaluationReport:
-    """Fits on the train split (of ``train_dataset`` or ``dataset``), scores the test split."""
+                  out: pathlib.Path | None, load_model: pathlib.Path | None = None,
+                  aluminium_check: pathlib.Path | None = None) -> EvaluationReport:
+    """Fits on the train split (of ``train_dataset`` or ``dataset``), scores the test split;
+    Mask R-CNN's Cu calls pass the fitted ``aluminium_check`` when one is given."""
+    if aluminium_check is not None and model != MASK_RCNN:
+        raise UserInputError(f"--aluminium-check is for maskrcnn, not '{model}'")
     test = LoadCocoSplit(dataset, "test")
     if not test.images:
         raise UserInputError(f"{dataset}: the test split has no images")
@@ -120,9 +123,28 @@ def RunEvaluation(*, model: str, dataset: pathlib.Path, train_dataset: pathlib.P
             raise UserInputError(f"{train_source} classes {list(train.classes)} differ from "
                                  f"{dataset} classes {list(test.classes)}")
     predictor = MakePredictor(model, train, load_model, test.classes)
+    if aluminium_check is not None:
+        from perception.maskrcnn.aluminium_check import (
+            AluminiumCheckedPredictor,
+            AluminiumCheckPath,
+            LoadAluminiumCheck,
+        )
+        from perception.maskrcnn.predictor import ShippedCheckpoint
+
+        check = LoadAluminiumCheck(AluminiumCheckPath(str(aluminium_check)),
+                                   load_model or ShippedCheckpoint())
+        predictor = AluminiumCheckedPredictor(predictor, check)
+        model = f"{model}+aluminium-check"
     metrics, mask_map, seconds = Evaluate(predictor, test)
+    # What the model was fitted on: its file when loaded (Mask R-CNN: the shipped checkpoint
+    # by default), else the train split's dataset.
+    fitted_on = load_model or train_source
+    if load_model is None and model.startswith(MASK_RCNN):
+        from perception.maskrcnn.predictor import ShippedCheckpoint
+
+        fitted_on = ShippedCheckpoint()
     report = EvaluationReport(model=model, dataset=str(dataset),
-                              train_dataset=str(load_model or train_source), metrics=metrics,
+                              train_dataset=str(fitted_on), metrics=metrics,
                               mask_map=mask_map, seconds_per_image=seconds, markdown="")
     focus = "CuAl" if "CuAl" in test.classes else None
     markdown = (f"Model `{model}` fitted on `{report.train_dataset}`, tested on `{dataset}` "
