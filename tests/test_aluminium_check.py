@@ -13,12 +13,16 @@ from perception.detections import BoundingBox, Detection
 from perception.maskrcnn.aluminium_check import (
     AluminiumCheck,
     AluminiumCheckedPredictor,
+    AluminiumCheckPath,
     FitAluminiumCheck,
     LoadAluminiumCheck,
     SaveAluminiumCheck,
 )
+from perception.maskrcnn.predictor import ShippedCheckpoint
 from scrapsort.cli import main
+from scrapsort.errors import UserInputError
 from scrapsort.run_folders import FileDigest
+from scrapsort.scenario import LoadScenario
 
 COPPER, ALUMINIUM, FLOOR = (200, 110, 50), (170, 170, 175), (40, 40, 40)
 
@@ -123,3 +127,11 @@ def test_the_cli_refuses_the_check_for_a_colour_model(tmp_path, capsys):
     assert main(["evaluate", "--model", "color", "--dataset", str(tmp_path),
                  "--aluminium-check", str(tmp_path / "check.json")]) == 2
     assert "for maskrcnn" in capsys.readouterr().err
+
+
+def test_the_shipped_check_is_fitted_for_the_shipped_network_and_only_for_maskrcnn():
+    check = LoadAluminiumCheck(AluminiumCheckPath("shipped"), ShippedCheckpoint())
+    assert 0.0 < check.min_fraction < 1.0 and check.fit["cual_called_cu_turned"] > 0
+    with pytest.raises(UserInputError, match="for the maskrcnn detector"):
+        LoadScenario(name_or_file="default", overrides=(
+            "{perception: {detector: ground_truth, aluminium_check: shipped}}"))
