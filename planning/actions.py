@@ -126,6 +126,8 @@ class ActionRecord:
     # The area the tray lost where no mask was before the grasp, px (depth image, pixel by
     # pixel): a piece no mask covered went with the grasp (None: no depth image or no check).
     tray_unseen_area_lost: int | None = None
+    # The area the whole tray lost, px (depth image; None without one or without a check).
+    tray_total_area_lost: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -57,6 +57,8 @@ class BinCheck:
     bin: str
     median_area: float
     unseen_area_lost: int | None = None
+    # The area lost over the whole tray, px (None without depth).
+    total_area_lost: int | None = None
 
 
 def _FloorSight(camera: CameraModel,
@@ -118,14 +120,14 @@ def ViewTray(detections: list[Detection], tray_pixels: np.ndarray | None = None,
 
 
 def _HeightLost(before: TrayView, after: TrayView, classes: tuple[str, ...],
-                config: BinCheckConfig) -> tuple[dict[str, int], int]:
+                config: BinCheckConfig) -> tuple[dict[str, int], int, int]:
     """Pixel by pixel, from the depth image: each class's area lost, px, counted in its
     masks before the grasp (grown by ``config.mask_margin`` px) as the pixels whose surface
     fell by ``config.height_change`` or more less those whose surface rose as much (a piece
     sliding in); and the same count where no mask was. A piece uncovered by the one lifted
     off it stands lower than that one did, so a heap loses its top piece's area too, and
     the detections of the second look (which find pieces the first one missed) play no
-    part."""
+    part. Last, the same count over the whole tray: the area the grasp took in all."""
     fell = before.height - after.height >= config.height_change
     rose = after.height - before.height >= config.height_change
     kernel = np.ones((2 * config.mask_margin + 1,) * 2, np.uint8)
@@ -137,7 +139,7 @@ def _HeightLost(before: TrayView, after: TrayView, classes: tuple[str, ...],
         return int((fell & region).sum()) - int((rose & region).sum())
 
     lost = {c: Lost(regions[c]) if c in regions else 0 for c in classes}
-    return lost, Lost(~masked)
+    return lost, Lost(~masked), int(fell.sum()) - int(rose.sum())
 
 
 def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after: TrayView,
@@ -150,13 +152,16 @@ def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after:
     median area: then BACK_TO_TRAY.
 
     With both views' heights (a depth image), the areas lost are counted pixel by pixel in
-    the masks of the first look (_HeightLost), and at least ``config.unseen_fraction`` of
+    the masks of the first look (_HeightLost); a mixed multi-pick also needs the whole tray
+    to have lost ``config.mixed_total_fraction`` of the median area, since a neighbour pushed
+    out of its mask shows its class losing area that turns up elsewhere. At least
+    ``config.unseen_fraction`` of
     the median area lost where no mask was is a piece the detector missed: with
     ``config.return_unseen`` it also sends the pieces BACK_TO_TRAY, as one of them is of a
     class nobody saw. Without depth the areas lost are the class areas' differences."""
-    unseen = None
+    unseen = total = None
     if before.height is not None and after.height is not None:
-        lost, unseen = _HeightLost(before, after, classes, config)
+        lost, unseen, total = _HeightLost(before, after, classes, config)
     else:
         lost = {c: before.class_areas.get(c, 0) - after.class_areas.get(c, 0) for c in classes}
     lifted = tuple(c for c in classes if lost[c] >= config.lost_fraction * before.median_area)
@@ -165,10 +170,12 @@ def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after:
             and lost.get(target_bin, 0) < config.kept_fraction * before.median_area):
         chosen = lifted[0]
     if config.return_mixed and classes and all(
-            lost[c] >= config.mixed_fraction * before.median_area for c in classes):
+            lost[c] >= config.mixed_fraction * before.median_area for c in classes) and (
+            total is None or total >= config.mixed_total_fraction * before.median_area):
         chosen = BACK_TO_TRAY
     if (unseen is not None and config.return_unseen and before.median_area > 0
             and unseen >= config.unseen_fraction * before.median_area):
         chosen = BACK_TO_TRAY
     return BinCheck(area_lost=lost, lifted_classes=lifted, bin=chosen,
-                    median_area=before.median_area, unseen_area_lost=unseen)
+                    median_area=before.median_area, unseen_area_lost=unseen,
+                    total_area_lost=total)

@@ -498,6 +498,8 @@ class Planner(LeafSystem):
             tray_median_area=state.bin_check.median_area if state.bin_check else None,
             tray_unseen_area_lost=(state.bin_check.unseen_area_lost if state.bin_check
                                    else None),
+            tray_total_area_lost=(state.bin_check.total_area_lost if state.bin_check
+                                  else None),
         )
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":

@@ -294,6 +294,13 @@ class BinCheckConfig:
     # multi-picks of the centred grasps into returns and no piece went into a wrong bin.
     return_mixed: bool = True
     mixed_fraction: float = 0.75
+    # With the depth image, a mixed multi-pick also needs the whole tray to have lost at
+    # least this many median detections' area (the pixels whose surface fell less those where
+    # it rose): a neighbour pushed out of its mask shows its class losing area, which turns up
+    # beside it. Chosen on Sec. VI-D seeds 5-9 (README, the bin check): the single pieces
+    # that passed the class test there took 1.05-1.75 medians, the three mixed picks 2.2-2.9,
+    # and the two touching pieces of tests/test_failure_causes.py take 1.93.
+    mixed_total_fraction: float = 1.8
     # With the camera's depth image the areas lost are counted pixel by pixel, in the masks
     # of the look before the grasp, grown by ``mask_margin`` px (a trained detector's mask
     # edges are a pixel or two off): the pixels whose surface fell by ``height_change`` (m)
@@ -553,9 +560,11 @@ def ValidateScenario(scenario: Scenario) -> None:
         if not getattr(scenario.episode.push_grasp, name) >= 0.0:
             raise UserInputError(f"episode.push_grasp.{name} must be 0 (none) or positive")
     check = scenario.episode.bin_check
-    if not 0.0 <= check.kept_fraction <= check.lost_fraction or check.mixed_fraction < 0.0:
+    if (not 0.0 <= check.kept_fraction <= check.lost_fraction or check.mixed_fraction < 0.0
+            or check.mixed_total_fraction < 0.0):
         raise UserInputError("episode.bin_check: kept_fraction must be within 0 and "
-                             "lost_fraction, and mixed_fraction 0 or more")
+                             "lost_fraction, and mixed_fraction and mixed_total_fraction 0 "
+                             "or more")
     if not (check.unseen_fraction > 0.0 and check.height_change > 0.0
             and check.mask_margin >= 0):
         raise UserInputError("episode.bin_check: unseen_fraction and height_change must be "

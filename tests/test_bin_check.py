@@ -199,6 +199,25 @@ def test_pixel_by_pixel_a_mask_edge_a_sliding_piece_and_a_heap_count_as_they_sho
     assert height[0, 0] == pytest.approx(0.001) and not height[0, 1:].any()
 
 
+def test_a_neighbour_pushed_out_of_its_mask_is_no_mixed_multi_pick():
+    cu, cual = _Detection("Cu", *CU[:2]), _Detection("CuAl", *CUAL[:2])
+    before = ViewTray([cu, cual], height=_Heights(CU, CUAL))
+    config = BinCheckConfig(mask_margin=0)
+    # Both went: each class lost its 100 px, the tray 200 (twice the median): back to the
+    # tray.
+    both = CheckBin("Cu", CLASSES, before, ViewTray([], height=_Heights()), config)
+    assert both.total_area_lost == 200 and both.bin == BACK_TO_TRAY
+    # The Cu piece went and the CuAl one was pushed 10 px, off its mask: CuAl lost its 100
+    # px as well, but they turned up beside it, and the tray lost one piece in all.
+    pushed = _Heights((slice(20, 30), slice(30, 40), 0.01))
+    check = CheckBin("Cu", CLASSES, before, ViewTray([], height=pushed), config)
+    assert check.area_lost == {"Cu": 100, "CuAl": 100} and check.unseen_area_lost == -100
+    assert check.total_area_lost == 100 and check.bin == "Cu"
+    # Without the floor on the total it looked mixed.
+    assert CheckBin("Cu", CLASSES, before, ViewTray([], height=pushed),
+                    BinCheckConfig(mask_margin=0, mixed_total_fraction=0.0)).bin == BACK_TO_TRAY
+
+
 def test_the_floor_depth_is_what_the_camera_reads_on_the_bare_floor():
     camera, workspace = _DefaultCameraAndTray()
     floor_depth = FloorDepth(camera, workspace)

@@ -248,8 +248,10 @@ def test_the_bin_check_returns_a_mixed_multi_pick_to_the_tray_when_asked(return_
     else:
         assert record["outcome"] == Outcome.RETURNED_TO_TRAY.value
         assert record["failure_cause"] == "multi_pick" and record["checked_bin"] == "tray"
-        # Every class lost at least mixed_fraction (0.75) of the median detection's area.
+        # Every class lost at least mixed_fraction (0.75) of the median detection's area, and
+        # the tray at least mixed_total_fraction (1.8) of it in all.
         assert min(record["tray_area_lost"].values()) >= 0.75 * record["tray_median_area"]
+        assert record["tray_total_area_lost"] >= 1.8 * record["tray_median_area"]
         assert record["pieces_into_bins"] == {} and record["pieces_out_of_workspace"] == []
         assert summary["pieces_left"] == 2 and summary["pieces_in_wrong_bin"] == 0
 
