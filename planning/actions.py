@@ -115,8 +115,9 @@ class ActionRecord:
     tracking_error: float = 0.0
     # Release retries (shakes) the grasp needed because a piece stayed on a pad.
     release_retries: int = 0
-    # The look at the tray from above the bin (episode.bin_check; grasps): each class's mask
-    # area lost from the tray since the grasp began, px, and the bin the pads opened over
+    # The look at the tray from above the bin (episode.bin_check; grasps): each class's area
+    # lost from the tray since the grasp began, px (pixel by pixel with the depth image, else
+    # its masks' area), and the bin the pads opened over
     # (the target's, or that of the one class that lost a piece when the target's lost none),
     # and the median detection's area before the grasp, px, that the check's fractions scale;
     # empty and None when no check ran.

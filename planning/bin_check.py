@@ -5,7 +5,8 @@ At the end of the carry the arm is over a bin, out of the overhead camera's view
 class, how much of the tray's piece area went: a grasp aimed at one piece that lifted its
 neighbour instead shows the neighbour's class losing a piece's area and the aimed-at class
 losing none. The piece is then released over its own class's bin. The check reads the
-detector's masks only (ground truth or Mask R-CNN alike), never the plant.
+detector's masks (ground truth or Mask R-CNN alike) and the camera's depth image, never the
+plant.
 
 Where the camera's depth image is connected, the check counts pixel by pixel instead: the
 pixels inside each class's masks of the first look whose surface fell (something left
@@ -32,22 +33,23 @@ class TrayView:
     """The tray's detections summed up: each class's mask area (the union of its masks), px,
     and the median detection's area, px (0 with no detection); and, for the pixel-wise check,
     each class's union mask itself and, with a depth image, each pixel's height above the
-    floor (both over the tray's pixels only)."""
+    floor (both over the tray's pixels only, where ViewTray is given them)."""
 
     class_areas: dict[str, int]
     median_area: float
     # (H, W) bool, by class; compared by the areas above, not pixel by pixel.
     class_masks: dict[str, np.ndarray] = dataclasses.field(default_factory=dict,
                                                            compare=False)
-    # (H, W) float32, m: how far above the floor the depth image sees a surface (0 off the
-    # tray and where no surface returns); None without a depth image.
+    # (H, W) float32, m: how far above the floor the depth image sees a surface (0 where no
+    # surface returns, and off the tray's pixels); None without a depth image.
     height: np.ndarray | None = dataclasses.field(default=None, compare=False)
 
 
 @dataclasses.dataclass(frozen=True)
 class BinCheck:
     """What the check found: each class's area lost from the tray since the grasp began (px;
-    negative when it grew, as when a lifted piece uncovers another), the classes that lost a
+    negative when it grew, as when, without depth, a lifted piece uncovers another), the
+    classes that lost a
     piece, the bin to release over (BACK_TO_TRAY: back over the tray), and the median
     detection's area before the grasp (px), which the fractions of BinCheckConfig scale;
     and the area lost where no mask was before the grasp (px; None without depth)."""

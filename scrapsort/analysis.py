@@ -117,7 +117,8 @@ def _LiftedStats(finished) -> dict:
     into bins, held (the records' ``pieces_lifted``, by summary.json's ``piece_classes``):
     returns of pieces of two classes or all of another class than the target's (each kept a
     piece out of a wrong bin), and returns of the target's class only or of nothing (an
-    action for nothing); multi-picks into bins of one class and of two (a wrong piece).
+    action for nothing); multi-picks that put pieces into bins, by whether the pieces lifted
+    were of one class or of two (a wrong piece, when both reached the bin).
     Grasps of episodes or records written before those fields count in ``grasps_unread``."""
     returns = {"mixed": 0, "other_class": 0, "target_class_only": 0, "nothing": 0}
     into_bins = {"one_class": 0, "mixed": 0}

@@ -5,7 +5,8 @@
   scrapsort dataset --scenario NAME --images N --seed S --out DIR
   scrapsort evaluate --model {color,svm-hsv,svm-rgb,maskrcnn} --dataset DIR [--train DIR]
                      [--load-model FILE] [--aluminium-check FILE] [--out DIR]
-  scrapsort fit-aluminium-check --dataset DIR [--dataset DIR2] [--load-model CKPT] --out FILE
+  scrapsort fit-aluminium-check --dataset DIR [--dataset DIR2] [--split train|test]
+                                [--load-model CKPT] --out FILE
   scrapsort train-maskrcnn --dataset DIR --config {default,paper,tiny} --out DIR [--epochs N]
                            [--seed S] [--threads T] [--init CKPT]
   scrapsort train-gn --scenario NAME --config {default,tiny,paper} --out DIR --grasps N
@@ -104,7 +105,7 @@ def _FitAluminiumCheckCommand(arguments: argparse.Namespace) -> int:
     if len(set(folders)) != len(folders):
         raise UserInputError("--dataset names the same folder twice")
     splits = [LoadCocoSplit(folder, arguments.split) for folder in folders]
-    if any(sorted(split.classes) != sorted(splits[0].classes) for split in splits):
+    if any(split.classes != splits[0].classes for split in splits):
         raise UserInputError("the --dataset folders have different classes")
     checkpoint = CheckpointPath(arguments.load_model)
     predictor = MaskRcnnPredictor.Load(checkpoint, expected_classes=tuple(splits[0].classes))

@@ -282,7 +282,8 @@ class BinCheckConfig:
     # other class did, the grasp lifted a neighbour of that class, and the piece is carried on
     # to that class's bin (planning/bin_check.py). Off, every grasp releases over its target.
     enabled: bool = True
-    # A class lost a piece when its masks' area fell by at least this fraction of the median
+    # A class lost a piece when its area fell (by pixel with the depth image, else its masks'
+    # area) by at least this fraction of the median
     # detection's area before the grasp, and lost none when it fell by less than
     # ``kept_fraction`` of it.
     lost_fraction: float = 0.5
@@ -535,8 +536,12 @@ def ValidateScenario(scenario: Scenario) -> None:
             len(scenario.pile.placements) != scenario.num_pieces
             or any(len(placement) != 3 for placement in scenario.pile.placements)):
         raise UserInputError("pile.placements needs one [x, y, yaw] per piece for kind 'placed'")
-    if scenario.perception.aluminium_check and scenario.perception.detector != "maskrcnn":
+    aluminium_check = scenario.perception.aluminium_check
+    if aluminium_check and scenario.perception.detector != "maskrcnn":
         raise UserInputError("perception.aluminium_check is for the maskrcnn detector")
+    if (aluminium_check and aluminium_check != "shipped"
+            and not pathlib.Path(aluminium_check).is_file()):
+        raise UserInputError(f"perception.aluminium_check: {aluminium_check} is not a file")
     if scenario.perception.detector not in ("ground_truth", "maskrcnn"):
         raise UserInputError(f"perception.detector: '{scenario.perception.detector}' is not "
                              "'ground_truth' or 'maskrcnn'")

@@ -135,3 +135,6 @@ def test_the_shipped_check_is_fitted_for_the_shipped_network_and_only_for_maskrc
     with pytest.raises(UserInputError, match="for the maskrcnn detector"):
         LoadScenario(name_or_file="default", overrides=(
             "{perception: {detector: ground_truth, aluminium_check: shipped}}"))
+    with pytest.raises(UserInputError, match="is not a file"):
+        LoadScenario(name_or_file="default",
+                     overrides="{perception: {aluminium_check: /no/such/check.json}}")

@@ -90,6 +90,7 @@ class AluminiumCheckedPredictor:
             raise DatasetError(f"the aluminium check needs a network of classes Cu and CuAl, "
                                f"not {predictor.classes}")
         self.predictor, self.check = predictor, check
+        self.classes = predictor.classes
         self.name = f"{predictor.name}+aluminium-check"
 
     def Predict(self, rgb: np.ndarray) -> list[Detection]:
