@@ -66,8 +66,7 @@ def _BalancedHsv(rgb: np.ndarray, predictor: MaskRcnnPredictor) -> np.ndarray:
     asks for one)."""
     rgb = np.ascontiguousarray(rgb[..., :3])
     if predictor.config.white_balance:
-        mapping = Mapping(predictor.config, *rgb.shape[:2])
-        crop = rgb[mapping.v0:mapping.v0 + mapping.height, mapping.u0:mapping.u0 + mapping.width]
+        crop = rgb[Mapping(predictor.config, *rgb.shape[:2]).window]
         rgb = np.clip(rgb * TrayWhiteBalanceGains(crop), 0, 255).astype(np.uint8)
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
 

@@ -82,6 +82,11 @@ class FrameMapping:
     def input_shape(self) -> tuple[int, int]:
         return (max(1, round(self.height * self.scale)), max(1, round(self.width * self.scale)))
 
+    @property
+    def window(self) -> tuple[slice, slice]:
+        """The crop's (rows, columns) in the frame."""
+        return (slice(self.v0, self.v0 + self.height), slice(self.u0, self.u0 + self.width))
+
 
 def Mapping(config: MaskRcnnConfig, frame_height: int, frame_width: int) -> FrameMapping:
     if config.crop_box is None:
@@ -111,7 +116,7 @@ def TrayWhiteBalanceGains(crop: np.ndarray) -> np.ndarray:
 def ToInput(rgb: np.ndarray, mapping: FrameMapping, white_balance: bool = False) -> torch.Tensor:
     """(H, W, 3) uint8 frame -> (3, h, w) float tensor in [0, 1] of the cropped, scaled part,
     white-balanced on the tray floor if asked (``TrayWhiteBalanceGains``)."""
-    crop = rgb[mapping.v0:mapping.v0 + mapping.height, mapping.u0:mapping.u0 + mapping.width]
+    crop = rgb[mapping.window]
     # Scaled and balanced in the frame's (h, w, 3) layout, then viewed as (3, h, w).
     pixels = torch.from_numpy(np.ascontiguousarray(crop)).float() / 255.0
     if white_balance:
@@ -123,7 +128,7 @@ def ToInput(rgb: np.ndarray, mapping: FrameMapping, white_balance: bool = False)
 
 def MasksToInput(masks: np.ndarray, mapping: FrameMapping) -> torch.Tensor:
     """(N, H, W) bool frame masks -> (N, h, w) uint8 network-input masks."""
-    crop = masks[:, mapping.v0:mapping.v0 + mapping.height, mapping.u0:mapping.u0 + mapping.width]
+    crop = masks[(slice(None), *mapping.window)]
     tensor = torch.from_numpy(np.ascontiguousarray(crop)).float()[None]
     scaled = nn.functional.interpolate(tensor, size=mapping.input_shape, mode="bilinear",
                                        align_corners=False)[0]
