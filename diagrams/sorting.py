@@ -152,7 +152,10 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
             predictor = AluminiumCheckedPredictor(predictor, LoadAluminiumCheck(
                 AluminiumCheckPath(scenario.perception.aluminium_check), checkpoint))
         detector = builder.AddNamedSystem("perception", PredictorDetector(predictor))
-        builder.Connect(station.GetOutputPort("camera.rgb_image"), detector.get_input_port())
+        builder.Connect(station.GetOutputPort("camera.rgb_image"),
+                        detector.GetInputPort("rgb_image"))
+        builder.Connect(station.GetOutputPort("camera.depth_image"),
+                        detector.GetInputPort("depth_image"))
     else:
         detector = builder.AddNamedSystem("perception", GroundTruthDetector(classes_by_label))
         builder.Connect(station.GetOutputPort("camera.label_image"), detector.get_input_port())

@@ -10,15 +10,18 @@ from perception.detections import Detection
 class InstancePredictor(Protocol):
     """Finds and classifies the scrap pieces of one RGB image.
 
-    The colour baselines (perception/color) implement it; Mask R-CNN is to implement it too,
-    so that ``scrapsort evaluate`` and the perception LeafSystem take any of them.
+    The colour baselines (perception/color) and Mask R-CNN implement it, so that ``scrapsort
+    evaluate`` and the perception LeafSystem take any of them.
     """
 
     # Short name used in reports ("color", "svm-hsv", ...).
     name: str
     # The class names it can output.
     classes: list[str]
+    # Whether it reads the depth image (it must work without one too).
+    uses_depth: bool
 
-    def Predict(self, rgb: np.ndarray) -> list[Detection]:
-        """Detections (mask, class, score, box) of an (H, W, 3) uint8 RGB image."""
+    def Predict(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> list[Detection]:
+        """Detections (mask, class, score, box) of an (H, W, 3) uint8 RGB image, and of its
+        (H, W) float32 depth image (m; inf where nothing returned) where there is one."""
         ...

@@ -53,12 +53,14 @@ def _Dataset(root: pathlib.Path, name: str) -> pathlib.Path:
     return root / name
 
 
-def _Speed(predictor, frames: list[np.ndarray]) -> float:
-    for frame in frames[:3]:
-        predictor.Predict(frame)
+def _Speed(predictor, frames: list[tuple[np.ndarray, np.ndarray | None]]) -> float:
+    """Frames a second of ``predictor`` on (colour, depth) frames, its input's making and
+    its masks' pasting included."""
+    for rgb, depth in frames[:3]:
+        predictor.Predict(rgb, depth)
     started = time.perf_counter()
     for index in range(SPEED_FRAMES):
-        predictor.Predict(frames[index % len(frames)])
+        predictor.Predict(*frames[index % len(frames)])
     return SPEED_FRAMES / (time.perf_counter() - started)
 
 
@@ -98,7 +100,7 @@ def main() -> int:
         print(sections[-1] + "\n", flush=True)
     if arguments.speed:
         torch.set_num_threads(2)
-        frames = [labeled.LoadRgb() for labeled in
+        frames = [(labeled.LoadRgb(), labeled.LoadDepth()) for labeled in
                   LoadCocoSplit(_Dataset(root, "cu-cual"), "test").images[:10]]
         default = MaskRcnnPredictor.Load(ShippedCheckpoint())
         torch.manual_seed(0)

@@ -58,7 +58,7 @@ def _Outcomes(dataset: pathlib.Path, checkpoint: str, split: str) -> None:
     for labeled in LoadCocoSplit(dataset, split).images:
         rgb = labeled.LoadRgb()
         grey = GreyPixels(rgb)
-        detections = predictor.Predict(rgb)
+        detections = predictor.Predict(rgb, labeled.LoadDepth())
         matches = MatchImage([(i.mask, i.piece_class) for i in labeled.instances],
                              [(d.mask, d.piece_class, d.score) for d in detections])
         for instance, called in zip(labeled.instances, matches.predicted, strict=True):

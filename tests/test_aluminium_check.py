@@ -38,11 +38,12 @@ class _FixedPredictor:
     classes = ["Cu", "CuAl"]
     config = _Config()
     name = "fixed"
+    uses_depth = False
 
     def __init__(self, calls: dict[int, list[str]]):
         self.calls = calls  # Image id -> the class called for each of its pieces.
 
-    def Predict(self, rgb: np.ndarray) -> list[Detection]:
+    def Predict(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> list[Detection]:
         image_id = int(rgb[0, 0, 0])  # Each image carries its id in its first pixel.
         masks = _PieceMasks(rgb.shape[:2])
         return [Detection(mask=mask, piece_class=called, score=0.9, box=BoundingBox(mask))

@@ -88,7 +88,7 @@ def test_tiny_model_overfits_and_finds_a_known_piece(dataset, trained):
     assert not test_ids & set(status["arguments"]["validation_image_ids"])
     found = 0
     for labeled in train.images:
-        detections = predictor.Predict(labeled.LoadRgb())
+        detections = predictor.Predict(labeled.LoadRgb(), labeled.LoadDepth())
         for instance in labeled.instances:
             ious = [((d.mask & instance.mask).sum() / (d.mask | instance.mask).sum(),
                      d.piece_class) for d in detections]
@@ -221,7 +221,7 @@ def test_the_shipped_checkpoint_is_the_default_config_and_finds_pieces(dataset):
     found = pieces = 0
     for split in ("train", "test"):
         for labeled in LoadCocoSplit(dataset, split).images:
-            detections = predictor.Predict(labeled.LoadRgb())
+            detections = predictor.Predict(labeled.LoadRgb(), labeled.LoadDepth())
             matches = MatchImage([(i.mask, i.piece_class) for i in labeled.instances],
                                  [(d.mask, d.piece_class, d.score) for d in detections])
             found += sum(called == instance.piece_class for instance, called
@@ -241,6 +241,12 @@ def test_detector_leaf_system_outputs_detections_in_the_diagram(trained):
                                          "checkpoint": str(out / "last.pt")}}))
     setup = MakeSortingDiagram(scenario, None)
     detector = setup.diagram.GetSubsystemByName("perception")
+    # The network has the height channel: it gets the camera's depth image with the colour.
+    assert detector.predictor.uses_depth
+    depths = []
+    predict = detector.predictor.Predict
+    detector.predictor.Predict = lambda rgb, depth=None: depths.append(depth) or predict(
+        rgb, depth)
     simulator = Simulator(setup.diagram)
     context = simulator.get_mutable_context()
     SetSortingInitialState(setup, context, scenario)
@@ -250,6 +256,7 @@ def test_detector_leaf_system_outputs_detections_in_the_diagram(trained):
         detector.GetMyContextFromRoot(context))
     assert detector.evaluations == 1
     assert isinstance(detections, list)
+    assert depths[0].shape == (480, 640) and np.isfinite(depths[0]).mean() > 0.9
     for detection in detections:
         assert detection.mask.shape == (480, 640) and detection.piece_class in ("Cu", "CuAl")
         assert 0.0 <= detection.score <= 1.0
@@ -293,8 +300,9 @@ def test_half_precision_checkpoint_predicts_like_the_full_one(trained, dataset, 
     assert (tmp_path / "half.pt").stat().st_size < 0.6 * (out / "best.pt").stat().st_size
     full = MaskRcnnPredictor(model, config, classes)
     half = MaskRcnnPredictor.Load(tmp_path / "half.pt")
-    rgb = LoadCocoSplit(dataset, "train").images[0].LoadRgb()
-    a, b = full.Predict(rgb), half.Predict(rgb)
+    labeled = LoadCocoSplit(dataset, "train").images[0]
+    rgb, depth = labeled.LoadRgb(), labeled.LoadDepth()
+    a, b = full.Predict(rgb, depth), half.Predict(rgb, depth)
     assert [d.piece_class for d in a] == [d.piece_class for d in b]
     for x, y in zip(a, b, strict=True):
         assert (x.mask ^ y.mask).sum() <= 0.05 * max(1, x.mask.sum())

@@ -84,7 +84,10 @@ class ColorModel:
     def name(self) -> str:
         return self.kind
 
-    def Predict(self, rgb: np.ndarray) -> list[Detection]:
+    # The colour methods read colour only.
+    uses_depth = False
+
+    def Predict(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> list[Detection]:
         hsv, components = Segment(rgb, self.segmentation)
         detections = []
         for mask in components:

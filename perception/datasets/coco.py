@@ -87,10 +87,20 @@ class LabeledImage:
     width: int
     height: int
     instances: tuple[Instance, ...]
+    # The depth image (uint16 PNG, millimetres, 0 where nothing returned), where the dataset
+    # has one (generated datasets do; a labeling job's photographs do not).
+    depth_path: pathlib.Path | None = None
 
     def LoadRgb(self) -> np.ndarray:
         """The image as (H, W, 3) RGB uint8; a corrupt or resized file raises DatasetError."""
         return ReadRgbImage(self.path, self.width, self.height)
+
+    def LoadDepth(self) -> np.ndarray | None:
+        """The depth image as (H, W) float32 metres (inf where nothing returned), or None
+        where the image has none; a missing, corrupt or resized file raises DatasetError."""
+        if self.depth_path is None:
+            return None
+        return ReadDepthImage(self.depth_path, self.width, self.height)
 
 
 def ReadRgbImage(path: pathlib.Path, width: int | None = None,
@@ -106,6 +116,22 @@ def ReadRgbImage(path: pathlib.Path, width: int | None = None,
             f"{path}: image is {image.shape[1]}x{image.shape[0]}, its record says {width}x{height}"
         )
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def ReadDepthImage(path: pathlib.Path, width: int, height: int) -> np.ndarray:
+    """Reads a uint16 millimetre depth PNG as float32 metres, inf where it reads 0;
+    DatasetError if it is missing, corrupt, not 16-bit single-channel or not width x height."""
+    if not path.is_file():
+        raise DatasetError(f"{path}: depth image file is missing")
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise DatasetError(f"{path}: not a readable image (corrupt or not an image)")
+    if image.ndim != 2 or image.dtype != np.uint16:
+        raise DatasetError(f"{path}: not a 16-bit single-channel depth image")
+    if image.shape != (height, width):
+        raise DatasetError(f"{path}: depth image is {image.shape[1]}x{image.shape[0]}, its "
+                           f"record says {width}x{height}")
+    return np.where(image > 0, image.astype(np.float32) / 1000.0, np.inf).astype(np.float32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -244,7 +270,9 @@ def LoadCocoFile(path: pathlib.Path, known_classes: tuple[str, ...] | None = Non
             file_name = record["file_name"]
         except (KeyError, TypeError, ValueError):
             raise DatasetError(f"{path}: image record {record!r} lacks id/file_name/size") from None
-        images[image_id] = (path.parent / file_name, width, height, [])
+        depth_name = record.get("depth_file_name")
+        images[image_id] = (path.parent / file_name, width, height, [],
+                            None if depth_name is None else path.parent / depth_name)
     for annotation in data["annotations"]:
         annotation_id = annotation.get("id")
         image = images.get(annotation.get("image_id"))
@@ -258,7 +286,7 @@ def LoadCocoFile(path: pathlib.Path, known_classes: tuple[str, ...] | None = Non
                 f"{path}: annotation {annotation_id} has unknown category "
                 f"{annotation.get('category_id')}"
             )
-        _, width, height, instances = image
+        _, width, height, instances, _ = image
         segmentation = annotation.get("segmentation")
         if isinstance(segmentation, dict) and list(segmentation.get("size", [])) != [height,
                                                                                      width]:
@@ -275,8 +303,9 @@ def LoadCocoFile(path: pathlib.Path, known_classes: tuple[str, ...] | None = Non
                                   annotation_id=annotation_id))
     labeled = tuple(
         LabeledImage(image_id=image_id, path=file_path, width=width, height=height,
-                     instances=tuple(instances))
-        for image_id, (file_path, width, height, instances) in sorted(images.items())
+                     instances=tuple(instances), depth_path=depth_path)
+        for image_id, (file_path, width, height, instances, depth_path)
+        in sorted(images.items())
     )
     ordered = tuple(classes_by_id[key] for key in sorted(classes_by_id))
     return CocoSplit(path=path, classes=ordered, images=labeled, coco=data)

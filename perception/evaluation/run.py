@@ -1,7 +1,8 @@
 """``scrapsort evaluate``: fit (or load) a predictor, score it on a test split, write reports.
 
-Any predictor with ``name``, ``classes`` and ``Predict(rgb) -> list[Detection]`` plugs in;
-``MakePredictor`` knows the colour models, and Mask R-CNN joins it later.
+Any ``InstancePredictor`` (perception/predictor.py) plugs in; it gets each image's depth
+image where it reads one and the dataset has them. ``MakePredictor`` knows the colour models
+and Mask R-CNN.
 """
 
 import dataclasses
@@ -74,7 +75,8 @@ def Evaluate(predictor: InstancePredictor,
     category_ids = {name: index + 1 for index, name in enumerate(test.classes)}
     started = time.perf_counter()
     for labeled in test.images:
-        detections = predictor.Predict(labeled.LoadRgb())
+        depth = labeled.LoadDepth() if predictor.uses_depth else None
+        detections = predictor.Predict(labeled.LoadRgb(), depth)
         truth = [(instance.mask, instance.piece_class) for instance in labeled.instances]
         matches.append(MatchImage(truth, [(d.mask, d.piece_class, d.score) for d in detections]))
         records += [PredictionRecord(labeled.image_id, category_ids[d.piece_class], d.mask,

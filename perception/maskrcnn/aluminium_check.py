@@ -89,11 +89,11 @@ class AluminiumCheckedPredictor:
             raise DatasetError(f"the aluminium check needs a network of classes Cu and CuAl, "
                                f"not {predictor.classes}")
         self.predictor, self.check = predictor, check
-        self.classes = predictor.classes
+        self.classes, self.uses_depth = predictor.classes, predictor.uses_depth
         self.name = f"{predictor.name}+aluminium-check"
 
-    def Predict(self, rgb: np.ndarray) -> list[Detection]:
-        detections = self.predictor.Predict(rgb)
+    def Predict(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> list[Detection]:
+        detections = self.predictor.Predict(rgb, depth)
         if not any(d.piece_class == NEGATIVE_CLASS for d in detections):
             return detections
         hsv = _BalancedHsv(rgb, self.predictor)
@@ -110,7 +110,7 @@ def _MatchedFractions(predictor: MaskRcnnPredictor, split: CocoSplit) -> list[tu
     for labeled in split.images:
         rgb = labeled.LoadRgb()
         hsv = _BalancedHsv(rgb, predictor)
-        for detection in predictor.Predict(rgb):
+        for detection in predictor.Predict(rgb, labeled.LoadDepth()):
             ious = [MaskIou(detection.mask, instance.mask) for instance in labeled.instances]
             if not ious or max(ious) < MATCH_IOU:
                 continue

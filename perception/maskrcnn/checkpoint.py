@@ -20,7 +20,7 @@ CHECKPOINT_FORMAT = "scrapsort-maskrcnn"
 CHECKPOINT_VERSION = 1
 # Configuration fields added after version 1's first checkpoints; their defaults are the
 # behaviour before them.
-ADDED_CONFIG_FIELDS = ("white_balance", "max_mask_overlap")
+ADDED_CONFIG_FIELDS = ("white_balance", "max_mask_overlap", "depth_channel")
 
 
 class CheckpointError(DatasetError):

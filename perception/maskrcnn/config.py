@@ -48,6 +48,12 @@ class MaskRcnnConfig:
     # (a second detection of a piece), the others keep only their pixels not yet taken. None:
     # every detection as the network gives it (as checkpoints saved before the field were).
     max_mask_overlap: float | None = None
+    # A fourth input channel: each pixel's height above the tray floor, from the depth image
+    # (``HeightChannel``). Touching copper pieces show one colour and a height step at their
+    # edge. Without a depth image the channel reads 0, and training drops it from a share of
+    # the samples (``DEPTH_DROPOUT``) so that the network still works from colour alone.
+    # Checkpoints saved before the field existed load with False, as they were trained.
+    depth_channel: bool = False
     # Training.
     batch_size: int = 4
     learning_rate: float = 1e-3
@@ -65,6 +71,17 @@ TRAY_REFERENCE_RGB = (31.224, 29.983, 29.052)
 # colour is estimated from the pixels whose brightness ranks between these quantiles: pure
 # floor while the pieces cover less than 40% of the crop.
 WHITE_BALANCE_BAND = (0.2, 0.6)
+
+# The height channel: metres of height above the tray floor per unit of the channel, and the
+# range it is clipped to, m (below the floor is outside the tray, past its walls).
+HEIGHT_CHANNEL_SCALE = 0.02
+HEIGHT_CHANNEL_RANGE = (-0.01, 0.08)
+# The floor is fitted as a plane to the depth pixels within this distance of it, m: a
+# camera a few tenths of a degree off vertical sees the floor's depth change by millimetres
+# across the tray, as much as a thin piece stands.
+FLOOR_FIT_BAND = 0.004
+# Share of the training samples whose height channel is zeroed, as without a depth image.
+DEPTH_DROPOUT = 0.15
 
 # The camera frame's part that holds the tray (inner 0.45 m plus walls and a jitter margin).
 WORKSPACE_CROP = (112, 8, 536, 432)
@@ -94,5 +111,5 @@ CONFIGS = {
         rpn_post_nms_train=150, rpn_pre_nms_test=150, rpn_post_nms_test=30,
         box_batch_size_per_image=64, detections_per_image=30, score_threshold=0.3,
         batch_size=1, learning_rate=3e-3, warmup_iterations=20, epochs=60,
-        white_balance=True, max_mask_overlap=0.5),
+        white_balance=True, max_mask_overlap=0.5, depth_channel=True),
 }

@@ -20,7 +20,20 @@ from torchvision.models.detection.transform import resize_boxes
 from torchvision.models.resnet import BasicBlock, Bottleneck, ResNet
 
 from perception.detections import BoundingBox
-from perception.maskrcnn.config import TRAY_REFERENCE_RGB, WHITE_BALANCE_BAND, MaskRcnnConfig
+from perception.maskrcnn.config import (
+    FLOOR_FIT_BAND,
+    HEIGHT_CHANNEL_RANGE,
+    HEIGHT_CHANNEL_SCALE,
+    TRAY_REFERENCE_RGB,
+    WHITE_BALANCE_BAND,
+    MaskRcnnConfig,
+)
+
+# torchvision's normalisation of the colour channels; the height channel is used as it is.
+_RGB_MEAN, _RGB_STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
+# Floor fit: every this many rows and columns of the crop, and refits.
+_FLOOR_FIT_STRIDE = 4
+_FLOOR_FIT_ROUNDS = 3
 
 _STAGES = {"resnet10": (BasicBlock, [1, 1, 1, 1]), "resnet18": (BasicBlock, [2, 2, 2, 2]),
            "resnet50": (Bottleneck, [3, 4, 6, 3])}
@@ -32,6 +45,9 @@ def _Backbone(config: MaskRcnnConfig) -> BackboneWithFPN:
     block, layers = _STAGES[config.backbone]
     norm = functools.partial(nn.GroupNorm, config.norm_groups)
     resnet = ResNet(block, layers, norm_layer=norm)
+    if config.depth_channel:  # Colour and height in; initialised as ResNet initialises it.
+        resnet.conv1 = nn.Conv2d(4, 64, kernel_size=7, stride=2, padding=3, bias=False)
+        nn.init.kaiming_normal_(resnet.conv1.weight, mode="fan_out", nonlinearity="relu")
     widths = [64 * block.expansion * 2 ** i for i in range(4)]
     return BackboneWithFPN(
         resnet, return_layers={"layer1": "0", "layer2": "1", "layer3": "2", "layer4": "3"},
@@ -44,10 +60,13 @@ def BuildMaskRcnn(config: MaskRcnnConfig, num_classes: int) -> MaskRCNN:
     anchors = AnchorGenerator(sizes=tuple((size,) for size in config.anchor_sizes),
                               aspect_ratios=(config.anchor_ratios,) * len(config.anchor_sizes))
     channels = config.fpn_channels
+    mean, std = (_RGB_MEAN + (0.0,), _RGB_STD + (1.0,)) if config.depth_channel else (
+        _RGB_MEAN, _RGB_STD)
     box_pool = torchvision.ops.MultiScaleRoIAlign(["0", "1", "2", "3"], 7, 2)
     mask_pool = torchvision.ops.MultiScaleRoIAlign(["0", "1", "2", "3"], 14, 2)
     return MaskRCNN(
         backbone, num_classes=None, min_size=config.input_size, max_size=config.input_size,
+        image_mean=list(mean), image_std=list(std),
         rpn_anchor_generator=anchors,
         rpn_pre_nms_top_n_train=config.rpn_pre_nms_train,
         rpn_post_nms_top_n_train=config.rpn_post_nms_train,
@@ -124,6 +143,60 @@ def ToInput(rgb: np.ndarray, mapping: FrameMapping, white_balance: bool = False)
         pixels = (pixels * gains).clamp_(0.0, 1.0)
     return nn.functional.interpolate(pixels.permute(2, 0, 1)[None], size=mapping.input_shape,
                                      mode="bilinear", align_corners=False, antialias=True)[0]
+
+
+def FloorHeight(depth: np.ndarray) -> np.ndarray:
+    """(h, w) float32: the height of each pixel above the tray floor, m, from a depth image
+    crop (m; no return reads inf or 0, and gets height 0).
+
+    The floor is the plane fitted to the depth pixels near it, found from the image alone
+    (a dataset's camera pose is jittered, and an episode's is known only as well as it is
+    calibrated): it starts at the most common depth, 1 mm bins (the bare floor is the
+    largest surface in a tray), and is refitted to the pixels within ``FLOOR_FIT_BAND`` of
+    the plane a few times. Past the tray's walls the table lies below the floor: negative.
+    """
+    depth = np.asarray(depth, dtype=np.float64)
+    seen = np.isfinite(depth) & (depth > 0)
+    rows, columns = np.mgrid[0:depth.shape[0]:_FLOOR_FIT_STRIDE, 0:depth.shape[1]:_FLOOR_FIT_STRIDE]
+    sample = seen[rows, columns]
+    if np.count_nonzero(sample) < 3:
+        return np.zeros(depth.shape, np.float32)
+    v, u = rows[sample].astype(float), columns[sample].astype(float)
+    d = depth[rows, columns][sample]
+    millimetres = np.round(d * 1000.0).astype(np.int64)
+    low = millimetres.min()
+    plane = np.array([0.0, 0.0, (np.argmax(np.bincount(millimetres - low)) + low) / 1000.0])
+    design = np.stack([u, v, np.ones_like(u)], axis=1)
+    for _ in range(_FLOOR_FIT_ROUNDS):
+        inliers = np.abs(design @ plane - d) <= FLOOR_FIT_BAND
+        if np.count_nonzero(inliers) < 3:
+            break
+        plane = np.linalg.lstsq(design[inliers], d[inliers], rcond=None)[0]
+    v_all, u_all = np.mgrid[0:depth.shape[0], 0:depth.shape[1]]
+    floor = plane[0] * u_all + plane[1] * v_all + plane[2]
+    return np.where(seen, floor - np.where(seen, depth, 0.0), 0.0).astype(np.float32)
+
+
+def HeightChannel(depth: np.ndarray | None, mapping: FrameMapping) -> torch.Tensor:
+    """(1, h, w) network-input height channel of an (H, W) depth frame (m): the crop's
+    ``FloorHeight`` over ``HEIGHT_CHANNEL_SCALE``, clipped to ``HEIGHT_CHANNEL_RANGE``,
+    scaled as the colour is; zeros where there is no depth image."""
+    if depth is None:
+        return torch.zeros((1, *mapping.input_shape))
+    height = np.clip(FloorHeight(depth[mapping.window]), *HEIGHT_CHANNEL_RANGE)
+    tensor = torch.from_numpy(height / HEIGHT_CHANNEL_SCALE)[None, None]
+    return nn.functional.interpolate(tensor, size=mapping.input_shape, mode="bilinear",
+                                     align_corners=False, antialias=True)[0]
+
+
+def NetworkInput(config: MaskRcnnConfig, mapping: FrameMapping, rgb: np.ndarray,
+                 depth: np.ndarray | None = None) -> torch.Tensor:
+    """The network input of a frame, as its config takes it: (3, h, w) colour (``ToInput``),
+    and the height channel (``HeightChannel``) fourth where ``config.depth_channel``."""
+    image = ToInput(rgb[..., :3], mapping, config.white_balance)
+    if not config.depth_channel:
+        return image
+    return torch.cat([image, HeightChannel(depth, mapping)])
 
 
 def MasksToInput(masks: np.ndarray, mapping: FrameMapping) -> torch.Tensor:

@@ -9,7 +9,7 @@ import torch
 from perception.detections import BoundingBox, Detection
 from perception.maskrcnn.checkpoint import LoadCheckpoint
 from perception.maskrcnn.config import MaskRcnnConfig
-from perception.maskrcnn.model import DetectInInput, Mapping, PasteMasksInFrame, ToInput
+from perception.maskrcnn.model import DetectInInput, Mapping, NetworkInput, PasteMasksInFrame
 
 # The checkpoint shipped with the project (scripts/ship_weights.py; README, Mask R-CNN).
 SHIPPED_CHECKPOINT = pathlib.Path(__file__).parent / "weights" / "default.pt"
@@ -31,12 +31,14 @@ def ForInference(model: torch.nn.Module) -> torch.nn.Module:
 
 
 class MaskRcnnPredictor:
-    """Runs a trained network on (H, W, 3) uint8 RGB frames."""
+    """Runs a trained network on (H, W, 3) uint8 RGB frames, with their depth images where
+    the network has the height channel (``uses_depth``; it runs without one too)."""
 
     def __init__(self, model: torch.nn.Module, config: MaskRcnnConfig, classes: list[str],
                  name: str | None = None):
         self.model, self.config, self.classes = model.eval(), config, list(classes)
         self.name = name or f"maskrcnn-{config.name}"
+        self.uses_depth = config.depth_channel
 
     @classmethod
     def Load(cls, path: pathlib.Path, expected_classes: tuple[str, ...] | None = None,
@@ -45,11 +47,13 @@ class MaskRcnnPredictor:
         return cls(ForInference(model), config, classes)
 
     @torch.inference_mode()
-    def Predict(self, rgb: np.ndarray) -> list[Detection]:
+    def Predict(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> list[Detection]:
         height, width = rgb.shape[:2]
+        if depth is not None and depth.shape[:2] != (height, width):
+            raise ValueError(f"depth image {depth.shape[:2]} is not the colour image's "
+                             f"{(height, width)}")
         mapping = Mapping(self.config, height, width)
-        output = DetectInInput(self.model, ToInput(rgb[..., :3], mapping,
-                                                   self.config.white_balance))
+        output = DetectInInput(self.model, NetworkInput(self.config, mapping, rgb, depth))
         keep = output["scores"] >= self.config.score_threshold
         pasted = PasteMasksInFrame(output["masks"][keep], output["boxes"][keep], mapping,
                                    height, width, self.config.mask_threshold)

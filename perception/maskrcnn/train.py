@@ -4,8 +4,9 @@ The run folder holds ``training.json`` (arguments and status), ``last.pt`` (weig
 optimizer and curve after the latest epoch: a killed run resumes from it), ``best.pt`` (the
 epoch with the best validation score, for inference), ``curve.csv`` and ``curve.png``.
 Augmentation: quarter turns and flips of the top-down view, brightness, contrast,
-saturation and per-channel gain (colour cast) jitter. Schedule: AdamW, linear warm-up,
-cosine decay to zero at the last epoch.
+saturation and per-channel gain (colour cast) jitter of the colour channels, and (for a
+network with the height channel) the height channel zeroed in a share of the samples.
+Schedule: AdamW, linear warm-up, cosine decay to zero at the last epoch.
 Validation each epoch on images held out of the training split (or on the dataset's
 validation split, where it has one), never on the test split, which stays unseen until the
 model is evaluated: per-class precision and recall (mask IoU >= 0.5) and COCO mask mAP.
@@ -39,8 +40,8 @@ from perception.maskrcnn.checkpoint import (
     ReadCheckpoint,
     SaveCheckpoint,
 )
-from perception.maskrcnn.config import CONFIGS, MaskRcnnConfig
-from perception.maskrcnn.model import BuildMaskRcnn, Mapping, MasksToInput, ToInput
+from perception.maskrcnn.config import CONFIGS, DEPTH_DROPOUT, MaskRcnnConfig
+from perception.maskrcnn.model import BuildMaskRcnn, Mapping, MasksToInput, NetworkInput
 from perception.maskrcnn.predictor import MaskRcnnPredictor
 from scrapsort.atomic_files import SaveFigureAtomically, WriteCsvAtomically
 from scrapsort.errors import UserInputError
@@ -53,13 +54,17 @@ CURVE_FIELDS = ("epoch", "iterations", "learning_rate", "loss", "loss_classifier
 # Colour jitter of the augmentation: brightness factor, and gain of each colour channel.
 BRIGHTNESS_RANGE = (0.6, 1.25)
 CHANNEL_GAIN_RANGE = (0.85, 1.15)
+# The backbone's first convolution, whose input channels are the image's.
+FIRST_LAYER = "backbone.body.conv1.weight"
 # Largest gradient norm; a few from-scratch steps otherwise blow up.
 GRADIENT_CLIP = 10.0
 
 
 @dataclasses.dataclass(frozen=True)
 class Sample:
-    image: torch.Tensor  # (3, h, w) float in [0, 1], cropped and scaled.
+    # (3, h, w) colour in [0, 1], cropped and scaled, with the height channel fourth where
+    # the config has it (``NetworkInput``).
+    image: torch.Tensor
     masks: torch.Tensor  # (N, h, w) uint8.
     labels: torch.Tensor  # (N,) int64, 1-based class indices.
 
@@ -75,13 +80,15 @@ def LoadSamples(split: CocoSplit, config: MaskRcnnConfig) -> list[Sample]:
             masks = torch.zeros((0, *mapping.input_shape), dtype=torch.uint8)
         labels = torch.tensor([split.classes.index(i.piece_class) + 1
                                for i in labeled.instances], dtype=torch.int64)
-        samples.append(Sample(ToInput(rgb, mapping, config.white_balance), masks, labels))
+        depth = labeled.LoadDepth() if config.depth_channel else None
+        samples.append(Sample(NetworkInput(config, mapping, rgb, depth), masks, labels))
     return samples
 
 
 def Augment(sample: Sample, rng: np.random.Generator,
             enabled: bool = True) -> tuple[torch.Tensor, dict]:
-    """A random quarter turn, flip and colour jitter of a sample, with its target dict."""
+    """A random quarter turn, flip and colour jitter of a sample, with its target dict; the
+    height channel, where there is one, is zeroed with probability ``DEPTH_DROPOUT``."""
     image, masks = sample.image, sample.masks
     if not enabled:
         return _Target(image, masks, sample.labels)
@@ -93,11 +100,14 @@ def Augment(sample: Sample, rng: np.random.Generator,
     contrast, saturation = rng.uniform(0.75, 1.25, size=2)
     # Per-channel gains: the colour cast of other lights and white balance.
     gains = torch.as_tensor(rng.uniform(*CHANNEL_GAIN_RANGE, size=3), dtype=image.dtype)
-    gray = image.mean(dim=0, keepdim=True)
-    image = gray + (image - gray) * saturation
-    image = (image - image.mean()) * contrast + image.mean()
-    image = (image * brightness * gains[:, None, None]).clamp(0.0, 1.0)
-    return _Target(image, masks, sample.labels)
+    colour, height = image[:3], image[3:]
+    gray = colour.mean(dim=0, keepdim=True)
+    colour = gray + (colour - gray) * saturation
+    colour = (colour - colour.mean()) * contrast + colour.mean()
+    colour = (colour * brightness * gains[:, None, None]).clamp(0.0, 1.0)
+    if len(height) and rng.random() < DEPTH_DROPOUT:
+        height = torch.zeros_like(height)
+    return _Target(torch.cat([colour, height]), masks, sample.labels)
 
 
 def _Target(image: torch.Tensor, masks: torch.Tensor,
@@ -170,9 +180,17 @@ def _LoadInitWeights(model: torch.nn.Module, init: pathlib.Path, classes: list[s
                      config_name: str) -> None:
     """Puts the weights of checkpoint ``init`` into ``model``, the network of this run's
     config: the config's input size and thresholds apply, not the checkpoint's (they hold no
-    weights), so a network can be fine-tuned at another resolution."""
+    weights), so a network can be fine-tuned at another resolution. A colour-only network
+    goes into one with the height channel as it is: the first layer's weights on that
+    channel start at zero, so the fine-tune starts from the colour network's outputs."""
     source, _, _, _ = LoadCheckpoint(init, tuple(classes), config_name)
-    PutWeights(model, source.state_dict(), init, config_name)
+    state = source.state_dict()
+    first = model.state_dict()[FIRST_LAYER]
+    if state[FIRST_LAYER].shape[1] < first.shape[1]:
+        grown = torch.zeros_like(first)
+        grown[:, :state[FIRST_LAYER].shape[1]] = state[FIRST_LAYER]
+        state[FIRST_LAYER] = grown
+    PutWeights(model, state, init, config_name)
 
 
 def TrainMaskRcnn(*, dataset: pathlib.Path | Sequence[pathlib.Path], config_name: str,
