@@ -62,8 +62,10 @@ BACKGROUND_COLOR = (0.25, 0.25, 0.27)
 # piece size, and of an "overlapping" heap, m.
 TOUCHING_RADIUS_PER_ROOT_PIECE = 0.55
 OVERLAPPING_RADIUS = 0.04
-# Scenes drawn for one image before giving up (see _GenerateImageWithRetries).
-MAX_SCENE_ATTEMPTS = 3
+# Scenes drawn for one image before giving up (see _GenerateImageWithRetries). Heaps of 14-20
+# overlapping pieces fail about one scene in eight, so three in a row came up within a few
+# hundred images (`-s14`, image 21, 2026-12-22).
+MAX_SCENE_ATTEMPTS = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -286,10 +288,12 @@ def _GenerateImageWithRetries(scenario: Scenario, seed: int, index: int,
                               work_root: pathlib.Path) -> dict:
     """GenerateImage, redrawing the scene if Drake's contact geometry fails on it.
 
-    Drake 1.51's hydroelastic contact can, rarely (about one scene in several hundred here),
-    throw on a degenerate intersection of two convex hulls. The scene is then redrawn from a
-    seed derived from (seed, index, attempt), so the dataset stays deterministic; the failures
-    are kept in the image's record.
+    Drake 1.51's hydroelastic contact can throw on a degenerate intersection of two convex
+    hulls (about one scene in several hundred of pieces apart), and a heap of overlapping
+    pieces can drive the state non-finite (about one in eight: 17 of 145 scenes of `-s13` and
+    `-s14`, 2026-12-22). The scene is then redrawn from a seed derived from (seed, index,
+    attempt), so the dataset stays deterministic (an image's first scenes are drawn as
+    before); the failures are kept in the image's record.
     """
     failures = []
     for attempt in range(MAX_SCENE_ATTEMPTS):
