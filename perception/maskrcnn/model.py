@@ -172,8 +172,8 @@ def FloorHeight(depth: np.ndarray) -> np.ndarray:
         if np.count_nonzero(inliers) < 3:
             break
         plane = np.linalg.lstsq(design[inliers], d[inliers], rcond=None)[0]
-    v_all, u_all = np.mgrid[0:depth.shape[0], 0:depth.shape[1]]
-    floor = plane[0] * u_all + plane[1] * v_all + plane[2]
+    floor = (plane[0] * np.arange(depth.shape[1])[None, :]
+             + plane[1] * np.arange(depth.shape[0])[:, None] + plane[2])
     return np.where(seen, floor - np.where(seen, depth, 0.0), 0.0).astype(np.float32)
 
 
