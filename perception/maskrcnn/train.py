@@ -164,7 +164,7 @@ def _WriteCurve(rows: list[dict], out: pathlib.Path) -> None:
     _PlotCurve(rows, out / "curve.png")
 
 
-def _FitAndValidationSplits(dataset: pathlib.Path) -> tuple[CocoSplit, CocoSplit]:
+def FitAndValidationSplits(dataset: pathlib.Path) -> tuple[CocoSplit, CocoSplit]:
     """The images to fit on and those to choose the best epoch by, never the test split.
 
     A dataset with a ``validation`` split (a labeling job's) validates on it; otherwise the
@@ -228,7 +228,7 @@ def TrainMaskRcnn(*, dataset: pathlib.Path | Sequence[pathlib.Path], config_name
         if not manifest.get("complete"):
             raise UserInputError(f"{folder}: the dataset is not complete; finish generating it")
         fingerprints.append(manifest.get("fingerprint"))
-        fit, validation = _FitAndValidationSplits(folder)
+        fit, validation = FitAndValidationSplits(folder)
         fit_splits.append(fit)
         validation_splits.append(validation)
     validation_ids = [sorted(i.image_id for i in split.images) for split in validation_splits]
