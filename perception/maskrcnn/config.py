@@ -101,7 +101,7 @@ CONFIGS = {
         crop_box=WORKSPACE_CROP, input_size=256, rpn_pre_nms_train=600,
         rpn_post_nms_train=300, rpn_pre_nms_test=300, rpn_post_nms_test=60,
         box_batch_size_per_image=128, detections_per_image=40, white_balance=True,
-        max_mask_overlap=0.5),
+        max_mask_overlap=0.5, depth_channel=True),
     # For tests only: trains in seconds, learns little.
     "tiny": MaskRcnnConfig(
         name="tiny", backbone="resnet10", fpn_channels=64, norm_groups=8,
