@@ -4,6 +4,7 @@ from typing import Protocol
 
 import numpy as np
 
+from perception.datasets.coco import LabeledImage
 from perception.detections import Detection
 
 
@@ -25,3 +26,9 @@ class InstancePredictor(Protocol):
         """Detections (mask, class, score, box) of an (H, W, 3) uint8 RGB image, and of its
         (H, W) float32 depth image (m; inf where nothing returned) where there is one."""
         ...
+
+
+def DepthInput(predictor: InstancePredictor, labeled: LabeledImage) -> np.ndarray | None:
+    """A dataset image's depth image for ``predictor.Predict``: read only where the predictor
+    uses depth (and the dataset has it), else None."""
+    return labeled.LoadDepth() if predictor.uses_depth else None

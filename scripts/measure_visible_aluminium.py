@@ -26,6 +26,7 @@ import numpy as np
 
 from perception.datasets.coco import LoadCocoSplit
 from perception.evaluation.matching import MatchImage
+from perception.predictor import DepthInput
 from scrapsort.errors import UserInputError
 
 # OpenCV HSV (hue 0-180, saturation and value 0-255): grey-white aluminium.
@@ -58,7 +59,7 @@ def _Outcomes(dataset: pathlib.Path, checkpoint: str, split: str) -> None:
     for labeled in LoadCocoSplit(dataset, split).images:
         rgb = labeled.LoadRgb()
         grey = GreyPixels(rgb)
-        detections = predictor.Predict(rgb, labeled.LoadDepth())
+        detections = predictor.Predict(rgb, DepthInput(predictor, labeled))
         matches = MatchImage([(i.mask, i.piece_class) for i in labeled.instances],
                              [(d.mask, d.piece_class, d.score) for d in detections])
         for instance, called in zip(labeled.instances, matches.predicted, strict=True):

@@ -14,7 +14,7 @@ from perception.datasets.coco import CocoSplit, LoadCocoSplit, WriteJsonAtomical
 from perception.evaluation.coco_map import MaskAveragePrecision, PredictionRecord
 from perception.evaluation.matching import MatchImage
 from perception.evaluation.metrics import ComputeMetrics, Metrics
-from perception.predictor import InstancePredictor
+from perception.predictor import DepthInput, InstancePredictor
 from scrapsort.errors import UserInputError
 
 # Mask R-CNN is trained by ``scrapsort train-maskrcnn``; evaluate loads a checkpoint (the
@@ -75,8 +75,7 @@ def Evaluate(predictor: InstancePredictor,
     category_ids = {name: index + 1 for index, name in enumerate(test.classes)}
     started = time.perf_counter()
     for labeled in test.images:
-        depth = labeled.LoadDepth() if predictor.uses_depth else None
-        detections = predictor.Predict(labeled.LoadRgb(), depth)
+        detections = predictor.Predict(labeled.LoadRgb(), DepthInput(predictor, labeled))
         truth = [(instance.mask, instance.piece_class) for instance in labeled.instances]
         matches.append(MatchImage(truth, [(d.mask, d.piece_class, d.score) for d in detections]))
         records += [PredictionRecord(labeled.image_id, category_ids[d.piece_class], d.mask,

@@ -27,6 +27,7 @@ from perception.detections import Detection
 from perception.evaluation.matching import MaskIou
 from perception.maskrcnn.model import Mapping, TrayWhiteBalanceGains
 from perception.maskrcnn.predictor import MaskRcnnPredictor
+from perception.predictor import DepthInput
 from scrapsort.run_folders import FileDigest
 
 CHECK_FORMAT = "scrapsort-aluminium-check"
@@ -110,7 +111,7 @@ def _MatchedFractions(predictor: MaskRcnnPredictor, split: CocoSplit) -> list[tu
     for labeled in split.images:
         rgb = labeled.LoadRgb()
         hsv = _BalancedHsv(rgb, predictor)
-        for detection in predictor.Predict(rgb, labeled.LoadDepth()):
+        for detection in predictor.Predict(rgb, DepthInput(predictor, labeled)):
             ious = [MaskIou(detection.mask, instance.mask) for instance in labeled.instances]
             if not ious or max(ious) < MATCH_IOU:
                 continue
