@@ -15,6 +15,12 @@ started from are compared on the same images:
 
     python scripts/evaluate_whole_dataset.py runs/datasets/cu-cual-440 --split validation \
         runs/shipped.pt runs/maskrcnn-depth/best.pt
+
+``--with DATASET`` (repeatable) pools more sets into the same counts, so that one line scores
+a checkpoint on, say, all the pile sets' held-out images together (the ship rule's figure):
+
+    python scripts/evaluate_whole_dataset.py runs/datasets/cu-cual-piles-s11 \
+        --with runs/datasets/cu-cual-piles-s12 --split validation shipped runs/new/best.pt
 """
 
 import argparse
@@ -34,6 +40,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dataset", type=pathlib.Path)
     parser.add_argument("checkpoints", nargs="+", help="Mask R-CNN checkpoints, or 'shipped'")
+    parser.add_argument("--with", dest="pooled", type=pathlib.Path, action="append",
+                        default=[], metavar="DATASET",
+                        help="another dataset whose images are pooled into the counts "
+                        "(repeatable)")
     parser.add_argument("--split", choices=("all", "validation"), default="all",
                         help="all: both splits pooled; validation: the held-out training "
                         "images train-maskrcnn chooses its epoch by")
@@ -41,10 +51,12 @@ def main() -> int:
     arguments = parser.parse_args()
     torch.set_num_threads(arguments.threads)
     try:
-        if arguments.split == "validation":
-            splits = [FitAndValidationSplits(arguments.dataset)[1]]
-        else:
-            splits = [LoadCocoSplit(arguments.dataset, name) for name in ("train", "test")]
+        splits = []
+        for dataset in (arguments.dataset, *arguments.pooled):
+            if arguments.split == "validation":
+                splits.append(FitAndValidationSplits(dataset)[1])
+            else:
+                splits += [LoadCocoSplit(dataset, name) for name in ("train", "test")]
         for checkpoint in arguments.checkpoints:
             path = CheckpointPath(checkpoint)
             predictor = MaskRcnnPredictor.Load(path)
