@@ -5,6 +5,7 @@ error.json), so a campaign can be analysed offline, long after it ran, and two c
 compared side by side.
 """
 
+import bisect
 import dataclasses
 import json
 import pathlib
@@ -98,6 +99,21 @@ def _GraspStats(grasps: list[dict]) -> dict:
     successes = sum(1 for r in grasps if r["outcome"] == SORTED)
     return {"grasps": len(grasps), "successes": successes,
             "success_rate": _Rate(successes, len(grasps))}
+
+
+def ConfidenceAuc(grasps: list[dict]) -> float | None:
+    """How well the grasps' confidence (Alg. 2's r_hat) ranks them: the chance that a grasp
+    that sorted its piece scored above one that did not, ties counting half (the area under
+    the ROC curve). 0.5 is no better than chance, 1 a perfect ranking, whatever the scores'
+    scale; the calibration table says whether the scale is right. None without both kinds."""
+    hits = sorted(r["confidence"] for r in grasps if r["outcome"] == SORTED)
+    misses = sorted(r["confidence"] for r in grasps if r["outcome"] != SORTED)
+    if not hits or not misses:
+        return None
+    above = sum(bisect.bisect_left(misses, score) for score in hits)
+    ties = sum(bisect.bisect_right(misses, score) - bisect.bisect_left(misses, score)
+               for score in hits)
+    return (above + 0.5 * ties) / (len(hits) * len(misses))
 
 
 def _BinCheckStats(grasps: list[dict]) -> dict[str, int]:
@@ -238,6 +254,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
             if label in causes_by_width},
         "grasp_failure_causes_by_confidence": CausesBy(ConfidenceBin),
         "confidence_calibration": calibration,
+        "confidence_auc": ConfidenceAuc(grasps),
         "peak_finger_forces": [r["peak_finger_contact_force"] for r in grasps],
         "actions_per_episode": {str(e.seed): len(e.records) for e in finished},
         "episodes": [

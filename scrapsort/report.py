@@ -93,6 +93,8 @@ HEADLINE = (("episodes_done", "episodes finished", _Number),
             ("actions", "actions", _Number),
             ("actions_per_piece", "actions per piece", _Number),
             ("grasp_success_rate", "grasp success", _Percent),
+            ("confidence_auc", "grasp confidence AUC (sorted above not; 0.5 is chance)",
+             _Number),
             ("pushes", "pushes", _Number))
 
 

@@ -153,6 +153,9 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     assert a["grasps_by_clutter"][">=4"]["grasps"] == 0
     high = a["confidence_calibration"][-1]
     assert (high["grasps"], high["successes"]) == (3, 2)  # Confidences 0.9, 0.9, 0.9.
+    # Sorted at 0.9, 0.7, 0.9 against not at 0.3, 0.9: of the six pairs, three ranked right,
+    # two ties (0.9 against 0.9) and one wrong (0.7 below 0.9).
+    assert a["confidence_auc"] == pytest.approx(4 / 6)
     assert a["actions_per_episode"] == {"0": 3, "1": 3}
     # Two clears of one piece (seed 0's summary has none): the second put it in its bin.
     assert a["gripper_clears"] == {"clears": 2, "pieces": 2, "pieces_into_bins": 1,
