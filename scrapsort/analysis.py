@@ -106,14 +106,14 @@ def ConfidenceAuc(grasps: list[dict]) -> float | None:
     that sorted its piece scored above one that did not, ties counting half (the area under
     the ROC curve). 0.5 is no better than chance, 1 a perfect ranking, whatever the scores'
     scale; the calibration table says whether the scale is right. None without both kinds."""
-    hits = sorted(r["confidence"] for r in grasps if r["outcome"] == SORTED)
+    hits = [r["confidence"] for r in grasps if r["outcome"] == SORTED]
     misses = sorted(r["confidence"] for r in grasps if r["outcome"] != SORTED)
     if not hits or not misses:
         return None
-    above = sum(bisect.bisect_left(misses, score) for score in hits)
-    ties = sum(bisect.bisect_right(misses, score) - bisect.bisect_left(misses, score)
-               for score in hits)
-    return (above + 0.5 * ties) / (len(hits) * len(misses))
+    # Misses below a hit's score, plus those tied with it: twice the pairs it wins.
+    doubled = sum(bisect.bisect_left(misses, score) + bisect.bisect_right(misses, score)
+                  for score in hits)
+    return doubled / (2 * len(hits) * len(misses))
 
 
 def _BinCheckStats(grasps: list[dict]) -> dict[str, int]:
