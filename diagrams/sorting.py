@@ -24,11 +24,7 @@ from models.robot import TCP_FRAME_NAME
 from models.scrap.generator import GenerateScrapPieces, ScrapPiece
 from perception.camera_geometry import CameraModel
 from perception.ground_truth import GroundTruthDetector
-from perception.maskrcnn.aluminium_check import (
-    AluminiumCheckedPredictor,
-    AluminiumCheckPath,
-    LoadAluminiumCheck,
-)
+from perception.maskrcnn.close_look import WithSecondLooks
 from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
 from perception.predictor_system import PredictorDetector
 from planning.bin_check import FloorDepth, TrayPixels
@@ -148,9 +144,9 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
                       else pathlib.Path(scenario.perception.checkpoint))
         predictor = MaskRcnnPredictor.Load(
             checkpoint, expected_classes=tuple(b.piece_class for b in scenario.bins))
-        if scenario.perception.aluminium_check:
-            predictor = AluminiumCheckedPredictor(predictor, LoadAluminiumCheck(
-                AluminiumCheckPath(scenario.perception.aluminium_check), checkpoint))
+        predictor = WithSecondLooks(predictor, checkpoint,
+                                    close_look=scenario.perception.close_look,
+                                    aluminium_check=scenario.perception.aluminium_check)
         detector = builder.AddNamedSystem("perception", PredictorDetector(predictor))
         builder.Connect(station.GetOutputPort("camera.rgb_image"),
                         detector.GetInputPort("rgb_image"))

@@ -4,9 +4,12 @@
                     [--out DIR] [--set YAML]
   scrapsort dataset --scenario NAME --images N --seed S --out DIR
   scrapsort evaluate --model {color,svm-hsv,svm-rgb,maskrcnn} --dataset DIR [--train DIR]
-                     [--load-model FILE] [--aluminium-check FILE] [--out DIR]
+                     [--load-model FILE] [--close-look FILE] [--aluminium-check FILE]
+                     [--out DIR]
   scrapsort fit-aluminium-check --dataset DIR [--dataset DIR2] [--split train|test]
                                 [--load-model CKPT] --out FILE
+  scrapsort train-close-look --dataset DIR [--dataset DIR2] --out DIR [--load-model CKPT]
+                             [--config {default,tiny}] [--epochs N] [--seed S] [--threads T]
   scrapsort train-maskrcnn --dataset DIR --config {default,paper,tiny} --out DIR [--epochs N]
                            [--seed S] [--threads T] [--init CKPT]
   scrapsort train-gn --scenario NAME --config {default,tiny,paper} --out DIR --grasps N
@@ -91,6 +94,7 @@ def _EvaluateCommand(arguments: argparse.Namespace) -> int:
         load_model=pathlib.Path(arguments.load_model) if arguments.load_model else None,
         aluminium_check=(pathlib.Path(arguments.aluminium_check)
                          if arguments.aluminium_check else None),
+        close_look=pathlib.Path(arguments.close_look) if arguments.close_look else None,
     )
     print(report.markdown)
     return 0
@@ -114,6 +118,19 @@ def _FitAluminiumCheckCommand(arguments: argparse.Namespace) -> int:
     print(json.dumps({"out": arguments.out, "max_saturation": check.max_saturation,
                       "min_value": check.min_value, "min_fraction": check.min_fraction,
                       **check.fit}, indent=2))
+    return 0
+
+
+def _TrainCloseLookCommand(arguments: argparse.Namespace) -> int:
+    from perception.maskrcnn.close_look import TrainCloseLook
+    from perception.maskrcnn.predictor import CheckpointPath
+
+    status = TrainCloseLook(datasets=[pathlib.Path(folder) for folder in arguments.dataset],
+                            checkpoint=CheckpointPath(arguments.load_model),
+                            config_name=arguments.config, out=pathlib.Path(arguments.out),
+                            epochs=arguments.epochs, seed=arguments.seed,
+                            threads=arguments.threads)
+    print(json.dumps(status, indent=2))
     return 0
 
 
@@ -267,6 +284,9 @@ def MakeParser() -> argparse.ArgumentParser:
     evaluate.add_argument("--aluminium-check", help="maskrcnn: a fitted aluminium check "
                                                     "(fit-aluminium-check) for the Cu calls, "
                                                     "or 'shipped'")
+    evaluate.add_argument("--close-look", help="maskrcnn: a close look (train-close-look) "
+                                               "that classifies each detection again, or "
+                                               "'shipped'")
     evaluate.add_argument("--out", help="report folder (JSON, Markdown and the fitted model)")
     evaluate.set_defaults(handler=_EvaluateCommand)
 
@@ -281,6 +301,22 @@ def MakeParser() -> argparse.ArgumentParser:
                            help="the Mask R-CNN checkpoint (default: the shipped one)")
     fit_check.add_argument("--out", required=True, help="the check's JSON file")
     fit_check.set_defaults(handler=_FitAluminiumCheckCommand)
+
+    close_look = commands.add_parser(
+        "train-close-look", help="train the close look of a Mask R-CNN checkpoint: a small "
+                                 "CNN that classifies each of its detections again from the "
+                                 "camera frame's pixels")
+    close_look.add_argument("--dataset", required=True, action="append",
+                            help="a dataset folder of the network's classes; repeat it for "
+                                 "several")
+    close_look.add_argument("--load-model", default="shipped",
+                            help="the Mask R-CNN checkpoint (default: the shipped one)")
+    close_look.add_argument("--config", default="default", help="default or tiny")
+    close_look.add_argument("--out", required=True, help="run folder (best.pt, curve.csv)")
+    close_look.add_argument("--epochs", type=int, help="epochs (default: the config's)")
+    close_look.add_argument("--seed", type=int, default=0, help="seed of weights and batches")
+    close_look.add_argument("--threads", type=int, help="CPU threads (default: all)")
+    close_look.set_defaults(handler=_TrainCloseLookCommand)
 
     train = commands.add_parser(
         "train-maskrcnn", help="train Mask R-CNN on a dataset, from scratch or from --init "

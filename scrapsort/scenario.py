@@ -359,6 +359,12 @@ class PerceptionConfig:
     # fit-aluminium-check`; perception/maskrcnn/aluminium_check.py), a JSON file fitted for
     # ``checkpoint``, or "shipped" for the one fitted for the shipped checkpoint; empty: none.
     aluminium_check: str = ""
+    # For "maskrcnn": the close look, a small CNN that classifies each detection again from
+    # its pixels at camera resolution (`scrapsort train-close-look`;
+    # perception/maskrcnn/close_look.py), a file trained for ``checkpoint``, or "shipped"
+    # for the one trained for the shipped checkpoint (the default scenario's); empty: the
+    # network's classes. The ground-truth detector, exact, takes no second look.
+    close_look: str = ""
 
 
 @dataclasses.dataclass

@@ -9,7 +9,8 @@ preset datasets under --root, trains the `default` config on the train split wit
 `scrapsort train-maskrcnn` (resuming a run folder `RUNS/maskrcnn-<dataset>`), and scores its
 best checkpoint and the three colour methods on the test split. `--speed` measures frames
 per second on 640 x 480 camera frames with 2 CPU threads, pre- and post-processing
-included, for the default config (the shipped checkpoint, which episodes use) and the `paper` config
+included, for the default config (the shipped checkpoint, and with its close look as the
+default episode runs it, perception/maskrcnn/close_look.py) and the `paper` config
 (ResNet-50-FPN; untrained weights, so it keeps few detections and its post-processing is
 cheaper than a trained one's).
 """
@@ -27,6 +28,7 @@ from perception.color.models import COLOR_MODELS
 from perception.datasets.coco import LoadCocoSplit
 from perception.datasets.generate import GenerateDataset
 from perception.evaluation.run import PRECISION_RECALL_NOTE, MarkdownTable, RunEvaluation
+from perception.maskrcnn.close_look import WithSecondLooks
 from perception.maskrcnn.config import CONFIGS
 from perception.maskrcnn.model import BuildMaskRcnn
 from perception.maskrcnn.predictor import ForInference, MaskRcnnPredictor, ShippedCheckpoint
@@ -106,7 +108,9 @@ def main() -> int:
         torch.manual_seed(0)
         paper = MaskRcnnPredictor(ForInference(BuildMaskRcnn(CONFIGS["paper"], 2)),
                                   CONFIGS["paper"], ["Cu", "CuAl"])
+        looked = WithSecondLooks(default, ShippedCheckpoint(), close_look="shipped")
         speed = {"default (shipped)": _Speed(default, frames),
+                 "default (shipped) + close look": _Speed(looked, frames),
                  "paper (untrained weights)": _Speed(paper, frames)}
         results["fps_2_threads"] = speed
         table = ("| config | frames per second, 640 x 480, 2 CPU threads |\n|---|---|\n"

@@ -16,6 +16,9 @@ started from are compared on the same images:
     python scripts/evaluate_whole_dataset.py runs/datasets/cu-cual-440 --split validation \
         runs/shipped.pt runs/maskrcnn-depth/best.pt
 
+``--close-look FILE`` (or ``shipped``) scores each checkpoint with that close look of its
+detections (perception/maskrcnn/close_look.py; it must be trained for the checkpoint).
+
 ``--with DATASET`` (repeatable) pools more sets into the same counts, so that one line scores
 a checkpoint on, say, all the pile sets' held-out images together (the ship rule's figure):
 
@@ -31,6 +34,7 @@ import torch
 
 from perception.datasets.coco import LoadCocoSplit
 from perception.evaluation.run import Evaluate
+from perception.maskrcnn.close_look import WithSecondLooks
 from perception.maskrcnn.predictor import CheckpointPath, MaskRcnnPredictor
 from perception.maskrcnn.train import FitAndValidationSplits
 from scrapsort.errors import UserInputError
@@ -47,6 +51,9 @@ def main() -> int:
     parser.add_argument("--split", choices=("all", "validation"), default="all",
                         help="all: both splits pooled; validation: the held-out training "
                         "images train-maskrcnn chooses its epoch by")
+    parser.add_argument("--close-look", default="",
+                        help="a close look (train-close-look) for the checkpoints, or "
+                        "'shipped'")
     parser.add_argument("--threads", type=int, default=2)
     arguments = parser.parse_args()
     torch.set_num_threads(arguments.threads)
@@ -59,7 +66,8 @@ def main() -> int:
                 splits += [LoadCocoSplit(dataset, name) for name in ("train", "test")]
         for checkpoint in arguments.checkpoints:
             path = CheckpointPath(checkpoint)
-            predictor = MaskRcnnPredictor.Load(path)
+            predictor = WithSecondLooks(MaskRcnnPredictor.Load(path), path,
+                                        close_look=arguments.close_look)
             counts: dict[str, list[int]] = {}
             for split in splits:
                 metrics, _, _ = Evaluate(predictor, split)

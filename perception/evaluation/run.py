@@ -108,11 +108,14 @@ def MarkdownTable(reports: list[EvaluationReport], focus_class: str | None = Non
 
 def RunEvaluation(*, model: str, dataset: pathlib.Path, train_dataset: pathlib.Path | None,
                   out: pathlib.Path | None, load_model: pathlib.Path | None = None,
-                  aluminium_check: pathlib.Path | None = None) -> EvaluationReport:
+                  aluminium_check: pathlib.Path | None = None,
+                  close_look: pathlib.Path | None = None) -> EvaluationReport:
     """Fits on the train split (of ``train_dataset`` or ``dataset``), scores the test split;
-    Mask R-CNN's Cu calls pass the fitted ``aluminium_check`` when one is given."""
-    if aluminium_check is not None and model != MASK_RCNN:
-        raise UserInputError(f"--aluminium-check is for maskrcnn, not '{model}'")
+    Mask R-CNN's detections pass the ``close_look`` and its Cu calls the fitted
+    ``aluminium_check`` when they are given (a file, or ``shipped``)."""
+    for option, value in (("--aluminium-check", aluminium_check), ("--close-look", close_look)):
+        if value is not None and model != MASK_RCNN:
+            raise UserInputError(f"{option} is for maskrcnn, not '{model}'")
     test = LoadCocoSplit(dataset, "test")
     if not test.images:
         raise UserInputError(f"{dataset}: the test split has no images")
@@ -124,18 +127,15 @@ def RunEvaluation(*, model: str, dataset: pathlib.Path, train_dataset: pathlib.P
             raise UserInputError(f"{train_source} classes {list(train.classes)} differ from "
                                  f"{dataset} classes {list(test.classes)}")
     predictor = MakePredictor(model, train, load_model, test.classes)
-    if aluminium_check is not None:
-        from perception.maskrcnn.aluminium_check import (
-            AluminiumCheckedPredictor,
-            AluminiumCheckPath,
-            LoadAluminiumCheck,
-        )
+    if close_look is not None or aluminium_check is not None:
+        from perception.maskrcnn.close_look import WithSecondLooks
         from perception.maskrcnn.predictor import ShippedCheckpoint
 
-        check = LoadAluminiumCheck(AluminiumCheckPath(str(aluminium_check)),
-                                   load_model or ShippedCheckpoint())
-        predictor = AluminiumCheckedPredictor(predictor, check)
-        model = f"{model}+aluminium-check"
+        predictor = WithSecondLooks(predictor, load_model or ShippedCheckpoint(),
+                                    close_look=str(close_look or ""),
+                                    aluminium_check=str(aluminium_check or ""))
+        # "maskrcnn+close-look", "maskrcnn+aluminium-check", or both.
+        model += "".join(f"+{look}" for look in predictor.name.split("+")[1:])
     metrics, mask_map, seconds = Evaluate(predictor, test)
     # What the model was fitted on: its file when loaded (Mask R-CNN: the shipped checkpoint
     # by default), else the train split's dataset.

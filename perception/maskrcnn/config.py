@@ -113,3 +113,49 @@ CONFIGS = {
         batch_size=1, learning_rate=3e-3, warmup_iterations=20, epochs=60,
         white_balance=True, max_mask_overlap=0.5, depth_channel=True),
 }
+
+
+@dataclasses.dataclass(frozen=True)
+class CloseLookConfig:
+    """The close look (perception/maskrcnn/close_look.py): a small CNN that classifies each
+    detected piece again from its own pixels at camera resolution."""
+
+    name: str
+    # The patch: ``patch_size`` pixels a side, cut around the detection's box from a square of
+    # the frame ``margin`` times the box's longer side, at least ``min_side`` frame pixels
+    # (about 1.1 mm per frame pixel over the tray: 64 px, 7 cm, holds most pieces unscaled).
+    patch_size: int
+    min_side: int
+    margin: float
+    # (output channels, stride) of each 3 x 3 convolution; the head sees their mean and max.
+    layers: tuple[tuple[int, int], ...]
+    batch_size: int
+    learning_rate: float
+    weight_decay: float
+    epochs: int
+    # Training augmentation: the eight right-angle rotations and flips of the patch, a shift
+    # of up to ``shift`` pixels, and a brightness gain within 1 +- ``gain_jitter``.
+    shift: int
+    gain_jitter: float
+
+
+# The patch's colour is normalised as (value - mean) / std, in [0, 1] units.
+CLOSE_LOOK_RGB_MEAN, CLOSE_LOOK_RGB_STD = 0.4, 0.3
+# A detection is a labelled piece's, for training the close look, at this mask IoU (as the
+# evaluation matches them).
+CLOSE_LOOK_MATCH_IOU = 0.5
+
+CLOSE_LOOK_CONFIGS = {
+    # Chosen on a probe of 2026-12-22 (README, the close look): 20-25 epochs of it made half
+    # as many wrong calls as the network on the held-out pieces.
+    "default": CloseLookConfig(
+        name="default", patch_size=64, min_side=64, margin=1.15,
+        layers=((24, 1), (32, 2), (32, 1), (64, 2), (64, 1), (128, 2), (128, 1)),
+        batch_size=64, learning_rate=1e-3, weight_decay=1e-4, epochs=20, shift=3,
+        gain_jitter=0.1),
+    # For tests only.
+    "tiny": CloseLookConfig(
+        name="tiny", patch_size=32, min_side=32, margin=1.15,
+        layers=((8, 2), (16, 2), (16, 1)), batch_size=8, learning_rate=3e-3,
+        weight_decay=1e-4, epochs=30, shift=1, gain_jitter=0.1),
+}

@@ -2,7 +2,7 @@
 # left out keep their defaults. Entries reuse one another with YAML anchors and merge keys.
 
 # The default episode: 20 mixed Cu/CuAl pieces dropped as a pile, seed 0, the best policy,
-# sorting with what the camera sees (the shipped Mask R-CNN).
+# sorting with what the camera sees (the shipped Mask R-CNN and its close look).
 default: &default
   random_seed: 0
   num_pieces: 20
@@ -10,6 +10,7 @@ default: &default
     class_fractions: {Cu: 0.5, CuAl: 0.5}
   perception:
     detector: maskrcnn
+    close_look: shipped
   episode:
     policy: gn
 
