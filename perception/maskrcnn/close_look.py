@@ -5,8 +5,8 @@ pixel) and a 7 x 7 RoIAlign of its features; a CuAl piece whose aluminium shows 
 pixels is then easily called Cu. The close look cuts a patch around each detection out of the
 camera frame itself (about 1.1 mm per pixel), after the network's tray white balance: colour,
 the detection's mask, and the height above the tray floor from the depth image. A small CNN
-classifies the patch (averaged over its eight right-angle rotations and flips), and its class
-replaces the network's; the mask, box and score stay the network's.
+classifies the patch, and its class replaces the network's; the mask, box and score stay
+the network's.
 
 It is trained (``TrainCloseLook``) on the detections that the network it serves makes on
 labelled images, matched to their pieces, so that it learns the masks it will be given; a
@@ -133,20 +133,16 @@ class CloseLookNet(nn.Module):
         return self.head(torch.cat([features.mean((2, 3)), features.amax((2, 3))], 1))
 
 
-def _EightViews(patches: torch.Tensor) -> list[torch.Tensor]:
-    return [torch.rot90(flipped, k, (2, 3)) for flipped in (patches, patches.flip(3))
-            for k in range(4)]
-
-
 @torch.inference_mode()
 def ClassProbabilities(network: CloseLookNet, patches: np.ndarray) -> np.ndarray:
-    """(N, classes) softmax of ``network`` (eval mode) on (N, C, P, P) patches, averaged
-    over the eight right-angle views of each."""
+    """(N, classes) softmax of ``network`` (eval mode) on (N, C, P, P) patches. (The mean
+    over each patch's eight right-angle turns and flips made as many wrong calls on the
+    held-out pieces as the patch alone, 11 of 947, at seven times the cost: README, the
+    close look.)"""
     if not len(patches):
         return np.zeros((0, network.head.out_features), np.float32)
     batch = torch.from_numpy(np.ascontiguousarray(patches, dtype=np.float32))
-    views = _EightViews(batch)
-    return (sum(torch.softmax(network(view), 1) for view in views) / len(views)).numpy()
+    return torch.softmax(network(batch), 1).numpy()
 
 
 @dataclasses.dataclass
