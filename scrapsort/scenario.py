@@ -362,8 +362,8 @@ class PerceptionConfig:
     # For "maskrcnn": the close look, a small CNN that classifies each detection again from
     # its pixels at camera resolution (`scrapsort train-close-look`;
     # perception/maskrcnn/close_look.py), a file trained for ``checkpoint``, or "shipped"
-    # for the one trained for the shipped checkpoint (the default scenario's); empty: the
-    # network's classes. The ground-truth detector, exact, takes no second look.
+    # for the one trained for the shipped checkpoint; empty: the network's classes (the
+    # default scenario's). The ground-truth detector, exact, takes no second look.
     close_look: str = ""
 
 

@@ -156,12 +156,13 @@ def test_corrupt_and_mismatched_close_looks_are_refused(tmp_path, capsys):
     assert capsys.readouterr().err.count("\n") == 1
 
 
-def test_the_shipped_close_look_is_the_default_scenarios_and_fits_the_shipped_network():
+def test_the_shipped_close_look_fits_the_shipped_network_and_is_opt_in():
     close_look = LoadCloseLook(CloseLookPath("shipped"), ShippedCheckpoint())
     assert close_look.classes == ["Cu", "CuAl"]
-    assert LoadScenario(name_or_file="default").perception.close_look == "shipped"
+    assert LoadScenario(name_or_file="default").perception.close_look == ""
     # The ground-truth detector, exact, ignores it; a named file must exist.
-    LoadScenario(name_or_file="default", overrides="{perception: {detector: ground_truth}}")
+    LoadScenario(name_or_file="default", overrides=(
+        "{perception: {detector: ground_truth, close_look: shipped}}"))
     with pytest.raises(UserInputError, match="is not a file"):
         LoadScenario(name_or_file="default",
                      overrides="{perception: {close_look: /no/such/look.pt}}")

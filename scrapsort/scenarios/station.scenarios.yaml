@@ -2,7 +2,9 @@
 # left out keep their defaults. Entries reuse one another with YAML anchors and merge keys.
 
 # The default episode: 20 mixed Cu/CuAl pieces dropped as a pile, seed 0, the best policy,
-# sorting with what the camera sees (the shipped Mask R-CNN and its close look).
+# sorting with what the camera sees (the shipped Mask R-CNN; its close look is opt-in,
+# `perception: {close_look: shipped}`: in the Sec. VI-D trials it let more mixed multi-picks
+# into the CuAl bin than it saved single pieces, README, Sec. VI-D).
 default: &default
   random_seed: 0
   num_pieces: 20
@@ -10,7 +12,6 @@ default: &default
     class_fractions: {Cu: 0.5, CuAl: 0.5}
   perception:
     detector: maskrcnn
-    close_look: shipped
   episode:
     policy: gn
 
