@@ -61,10 +61,8 @@ def main() -> int:
         print(f"{shipped}: {shipped.stat().st_size / 2**20:.1f} MB")
     if arguments.close_look:
         look = close_look.LoadCloseLook(arguments.close_look, MASKRCNN_SHIPPED)
-        payload = {key: value for key, value in torch.load(
-            arguments.close_look, map_location="cpu", weights_only=True).items()
-            if key not in ("state_dict", "format", "version", "config", "classes",
-                           "checkpoint_sha256")}
+        payload = _Extra(torch.load(arguments.close_look, map_location="cpu",
+                                    weights_only=True))
         close_look.SaveCloseLook(close_look.SHIPPED_CLOSE_LOOK, look.network, look.config,
                                  look.classes, look.checkpoint_sha256,
                                  {**payload, "shipped_from": str(arguments.close_look)})

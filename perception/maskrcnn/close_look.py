@@ -31,7 +31,6 @@ from perception.datasets.coco import (
     CocoSplit,
     DatasetError,
     MergeSplits,
-    ReadManifest,
     WriteJsonAtomically,
 )
 from perception.detections import Detection
@@ -48,7 +47,7 @@ from perception.maskrcnn.config import (
 )
 from perception.maskrcnn.model import FloorHeight, Mapping, TrayWhiteBalanceGains
 from perception.maskrcnn.predictor import MaskRcnnPredictor
-from perception.maskrcnn.train import FitAndValidationSplits
+from perception.maskrcnn.train import TrainingSplits
 from perception.predictor import DepthInput
 from scrapsort.atomic_files import LoadTorchPayload, SaveTorchAtomically, WriteCsvAtomically
 from scrapsort.errors import UserInputError
@@ -323,21 +322,12 @@ def TrainCloseLook(*, datasets: Sequence[pathlib.Path], checkpoint: pathlib.Path
     if epochs < 1:
         raise UserInputError(f"--epochs must be at least 1, got {epochs}")
     datasets = [pathlib.Path(folder) for folder in datasets]
-    if not datasets:
-        raise UserInputError("no dataset to train on")
-    if len({folder.resolve() for folder in datasets}) < len(datasets):
-        raise UserInputError("a dataset is given twice; each is trained on once")
+    _, fit_splits, validation_splits = TrainingSplits(datasets)
     predictor = MaskRcnnPredictor.Load(checkpoint)
-    fit_splits, validation_splits = [], []
-    for folder in datasets:
-        if not ReadManifest(folder).get("complete"):
-            raise UserInputError(f"{folder}: the dataset is not complete; finish generating it")
-        fit, validation = FitAndValidationSplits(folder)
+    for folder, fit in zip(datasets, fit_splits, strict=True):
         if list(fit.classes) != predictor.classes:
             raise UserInputError(f"{folder}: classes {list(fit.classes)}, the network's "
                                  f"{predictor.classes}")
-        fit_splits.append(fit)
-        validation_splits.append(validation)
     sha = FileDigest(checkpoint, "checkpoint")
     arguments = {"dataset": [str(folder.resolve()) for folder in datasets],
                  "checkpoint_sha256": sha, "config": config_name, "epochs": epochs,

@@ -176,6 +176,27 @@ def FitAndValidationSplits(dataset: pathlib.Path) -> tuple[CocoSplit, CocoSplit]
     return HoldOutValidation(train)
 
 
+def TrainingSplits(datasets: Sequence[pathlib.Path]
+                   ) -> tuple[list, list[CocoSplit], list[CocoSplit]]:
+    """Each dataset's manifest fingerprint, images to fit on and held-out images
+    (``FitAndValidationSplits``); UserInputError when there is none, one is given twice, or
+    one is not complete."""
+    if not datasets:
+        raise UserInputError("no dataset to train on")
+    if len({pathlib.Path(folder).resolve() for folder in datasets}) < len(datasets):
+        raise UserInputError("a dataset is given twice; each is trained on once")
+    fingerprints, fit_splits, validation_splits = [], [], []
+    for folder in map(pathlib.Path, datasets):
+        manifest = ReadManifest(folder)
+        if not manifest.get("complete"):
+            raise UserInputError(f"{folder}: the dataset is not complete; finish generating it")
+        fingerprints.append(manifest.get("fingerprint"))
+        fit, validation = FitAndValidationSplits(folder)
+        fit_splits.append(fit)
+        validation_splits.append(validation)
+    return fingerprints, fit_splits, validation_splits
+
+
 def _LoadInitWeights(model: torch.nn.Module, init: pathlib.Path, classes: list[str],
                      config_name: str) -> None:
     """Puts the weights of checkpoint ``init`` into ``model``, the network of this run's
@@ -218,19 +239,7 @@ def TrainMaskRcnn(*, dataset: pathlib.Path | Sequence[pathlib.Path], config_name
         raise UserInputError(f"--epochs must be at least 1, got {epochs}")
     datasets = ([pathlib.Path(dataset)] if isinstance(dataset, str | os.PathLike)
                 else [pathlib.Path(d) for d in dataset])
-    if not datasets:
-        raise UserInputError("no dataset to train on")
-    if len({folder.resolve() for folder in datasets}) < len(datasets):
-        raise UserInputError("a dataset is given twice; each is trained on once")
-    fingerprints, fit_splits, validation_splits = [], [], []
-    for folder in datasets:
-        manifest = ReadManifest(folder)
-        if not manifest.get("complete"):
-            raise UserInputError(f"{folder}: the dataset is not complete; finish generating it")
-        fingerprints.append(manifest.get("fingerprint"))
-        fit, validation = FitAndValidationSplits(folder)
-        fit_splits.append(fit)
-        validation_splits.append(validation)
+    fingerprints, fit_splits, validation_splits = TrainingSplits(datasets)
     validation_ids = [sorted(i.image_id for i in split.images) for split in validation_splits]
     train_split = MergeSplits(fit_splits)
     validation_split = MergeSplits(validation_splits)
