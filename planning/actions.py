@@ -15,6 +15,9 @@ class GraspAction:
         confidence: The policy's confidence that the grasp succeeds, in [0, 1].
         opening: The pads' opening for the descent, m; None opens them to the motion
             config's pre-grasp opening.
+        class_score: The detector's score of the piece the pads close over (the detection
+            with the most cells between them), its confidence in the class that names the
+            bin; None where the policy saw no detection there or uses none.
     """
 
     x: float
@@ -23,6 +26,7 @@ class GraspAction:
     target_bin: str
     confidence: float = 1.0
     opening: float | None = None
+    class_score: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)

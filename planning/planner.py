@@ -566,4 +566,6 @@ def _ActionParameters(action: Action) -> dict:
         parameters["target_bin"] = action.target_bin
         if action.opening is not None:
             parameters["opening"] = round(action.opening, 5)
+        if action.class_score is not None:
+            parameters["class_score"] = round(action.class_score, 4)
     return parameters

@@ -17,6 +17,9 @@ from scrapsort.errors import UserInputError
 
 # Bins of the grasp confidence for the calibration table and plot.
 CONFIDENCE_BINS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0001)
+# Bins of a grasp's class score (its record's parameters' ``class_score``: the detector's score
+# of the piece the pads close over, its confidence in the class naming the bin), [low, high).
+CLASS_SCORE_BINS = (0.0, 0.6, 0.8, 0.9, 0.95, 1.0001)
 # Clutter bins: pieces within CLUTTER_RADIUS of the grasp point, [low, high).
 CLUTTER_BINS = ((0, 1), (1, 2), (2, 4), (4, 1000))
 # Bins of the pads' opening when they closed (a grasp record's width_at_close), mm, [low,
@@ -93,6 +96,20 @@ def _WidthBin(record: dict) -> str:
         if width is not None and low <= 1000.0 * width < high:
             return label
     return "?"
+
+
+def _EdgeBin(value: float | None, edges: tuple[float, ...], digits: str = "g") -> str:
+    """The label "low-high" of the bin of ``edges`` ([low, high); the last edge shown as at
+    most 1) that ``value`` falls in, "?" for None or outside them all."""
+    for low, high in zip(edges[:-1], edges[1:], strict=True):
+        if value is not None and low <= value < high:
+            return f"{low:{digits}}-{min(high, 1.0):{digits}}"
+    return "?"
+
+
+def _ClassScoreBin(record: dict) -> str:
+    """The CLASS_SCORE_BINS label of a grasp record's class score ("?": none recorded)."""
+    return _EdgeBin(record["parameters"].get("class_score"), CLASS_SCORE_BINS)
 
 
 def _GraspStats(grasps: list[dict]) -> dict:
@@ -210,10 +227,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         return dict(sorted(table.items()))
 
     def ConfidenceBin(record) -> str:
-        for low, high in zip(CONFIDENCE_BINS[:-1], CONFIDENCE_BINS[1:], strict=True):
-            if low <= record["confidence"] < high:
-                return f"{low:.1f}-{min(high, 1.0):.1f}"
-        return "?"
+        return _EdgeBin(record["confidence"], CONFIDENCE_BINS, ".1f")
 
     causes_by_width = CausesBy(_WidthBin)
     calibration = []
@@ -253,6 +267,11 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
             label: causes_by_width[label] for label in width_labels
             if label in causes_by_width},
         "grasp_failure_causes_by_confidence": CausesBy(ConfidenceBin),
+        "grasps_by_class_score": {
+            label: _GraspStats(group) for label in
+            sorted({_ClassScoreBin(r) for r in grasps}, key=lambda b: (b == "?", b))
+            if (group := [r for r in grasps if _ClassScoreBin(r) == label])},
+        "grasp_failure_causes_by_class_score": CausesBy(_ClassScoreBin),
         "confidence_calibration": calibration,
         "confidence_auc": ConfidenceAuc(grasps),
         "peak_finger_forces": [r["peak_finger_contact_force"] for r in grasps],

@@ -137,7 +137,9 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
                            ("grasp_failure_causes_by_clutter", "pieces within 5 cm"),
                            ("grasp_failure_causes_by_width_at_close",
                             "pad opening at closing"),
-                           ("grasp_failure_causes_by_confidence", "grasp confidence")):
+                           ("grasp_failure_causes_by_confidence", "grasp confidence"),
+                           ("grasp_failure_causes_by_class_score",
+                            "detector's score of the piece")):
             table = analysis.get(key, {})
             if not table:
                 continue

@@ -209,6 +209,13 @@ class PushGraspConfig:
     # only when no other grasp is allowed. 0: none.
     avoid_recent_failures: int = 0
     recent_failure_radius: float = 0.03
+    # Of the grasps left, prefer those whose pads close over no detection scored under this
+    # (grasp_mask.SureClassMask); 0 prefers none. A Mask R-CNN detection's score is its
+    # confidence in its class, the bin the piece goes to; in piles the detections of the wrong
+    # class, and masks merged over two pieces, score low. A piece left now is seen again
+    # after the next grasp, often freer. Taken before the grip preferences below; with no
+    # such grasp, the best of the others.
+    prefer_class_score: float = 0.0
     # Take only grasps whose pads close over one detected piece (grasp_mask.SinglePieceMask):
     # a multi-pick of mixed classes sorts one of them wrongly. With none left, push.
     single_piece_grasps: bool = True

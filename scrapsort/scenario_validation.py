@@ -52,7 +52,8 @@ def ValidateScenario(scenario: Scenario) -> None:
         if action.type not in ("grasp", "push"):
             raise UserInputError(f"episode.script: action type '{action.type}' is not 'grasp' "
                                  "or 'push'")
-    for name in ("push_below_confidence", "push_below_confidence_after_failure"):
+    for name in ("push_below_confidence", "push_below_confidence_after_failure",
+                 "prefer_class_score"):
         if not 0.0 <= getattr(scenario.episode.push_grasp, name) <= 1.0:
             raise UserInputError(f"episode.push_grasp.{name} must be within 0 to 1")
     if scenario.episode.push_grasp.push_candidates < 1:

@@ -83,9 +83,12 @@ def _WriteEpisode(folder, summary, records):
 
 
 def _Record(index, action_type, outcome, cause=None, confidence=1.0, force=10.0, near=1,
-            target="Cu", width=None):
+            target="Cu", width=None, class_score=None):
+    parameters = {"target_bin": target}
+    if class_score is not None:
+        parameters["class_score"] = class_score
     return {"index": index, "start_time": float(index), "end_time": index + 1.0,
-            "action_type": action_type, "parameters": {"target_bin": target},
+            "action_type": action_type, "parameters": parameters,
             "confidence": confidence, "outcome": outcome, "failure_cause": cause,
             "peak_finger_contact_force": force, "pieces_near_action": near,
             "width_at_close": width}
@@ -109,7 +112,7 @@ def fixed_campaign(tmp_path):
         {**_Record(1, "grasp", "sorted_correctly", confidence=0.9, near=0, width=0.004),
          "checked_bin": "Cu"},
         {**_Record(2, "grasp", "sorted_correctly", confidence=0.7, near=2, target="CuAl",
-                   width=0.025), "checked_bin": "CuAl"},
+                   width=0.025, class_score=0.97), "checked_bin": "CuAl"},
     ])
     _WriteEpisode(out / "episodes" / "seed_000001", {
         **base, "pieces_total": 2, "pieces_sorted_correctly": 1, "pieces_in_wrong_bin": 1,
@@ -124,7 +127,7 @@ def fixed_campaign(tmp_path):
         {**_Record(0, "grasp", "missed", "missed", confidence=0.3, force=0.0, near=3,
                    width=0.0), "snapshot": "snapshots/action_000.png"},
         {**_Record(1, "grasp", "wrong_bin", "wrong_bin", confidence=0.9, near=0,
-                   width=0.0045), "checked_bin": "CuAl"},
+                   width=0.0045, class_score=0.62), "checked_bin": "CuAl"},
         _Record(2, "grasp", "sorted_correctly", confidence=0.9, near=1, width=0.006),
     ])
     snapshots = out / "episodes" / "seed_000001" / "snapshots"
@@ -176,6 +179,12 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     assert a["grasps_by_width_at_close"]["6-12 mm"]["successes"] == 1
     assert a["grasp_failure_causes_by_width_at_close"]["0-0.5 mm"]["missed"] == 1
     assert a["grasp_failure_causes_by_width_at_close"]["0.5-6 mm"]["wrong_bin"] == 1
+    # Class scores 0.97 (sorted) and 0.62 (the wrong bin); the other three recorded none.
+    assert list(a["grasps_by_class_score"]) == ["0.6-0.8", "0.95-1", "?"]
+    assert a["grasps_by_class_score"]["0.95-1"] == {"grasps": 1, "successes": 1,
+                                                    "success_rate": 1.0}
+    assert a["grasps_by_class_score"]["?"]["grasps"] == 3
+    assert a["grasp_failure_causes_by_class_score"]["0.6-0.8"]["wrong_bin"] == 1
 
 
 def test_analysis_counts_what_the_returns_and_the_multi_picks_held(fixed_campaign):

@@ -26,7 +26,9 @@ from planning.gn.grasp_mask import (
     FingersLandOnFloor,
     FittedOpening,
     InnerGripMask,
+    InstanceClosedOver,
     SinglePieceMask,
+    SureClassMask,
     WallClearMask,
     WideGripMask,
 )
@@ -103,6 +105,50 @@ def test_alg2_avoids_the_walls_and_a_grasp_that_failed_on_this_scene():
     near_wall = PushGraspPolicy(TwoPeaks(0.95, (0.66, 0.0), theta=0.0), PushGraspConfig(),
                                 MotionConfig())(observation, rng)
     assert near_wall.target_bin == "CuAl"
+
+
+def test_alg2_prefers_pieces_the_detector_is_sure_of_the_class_of():
+    cu, cual = RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])
+
+    def Grasp(cu_score, cual_score, **config):
+        observation = SceneObservation([CU_PIECE, CUAL_PIECE])
+        scores = (cu_score, cual_score)
+        observation = dataclasses.replace(observation, detections=[
+            dataclasses.replace(detection, score=score)
+            for detection, score in zip(observation.detections, scores, strict=True)])
+        policy = PushGraspPolicy(TwoPeaks(0.95, cu, theta=np.pi / 2),
+                                 PushGraspConfig(**config), MotionConfig())
+        grasp = policy(observation, np.random.default_rng(0))
+        assert isinstance(grasp, GraspAction)
+        return grasp
+
+    unsure_cu = Grasp(0.6, 0.99)
+    assert unsure_cu.target_bin == "Cu"  # Off by default: the network's best.
+    assert unsure_cu.class_score == pytest.approx(0.6)  # Recorded with the grasp.
+    second = Grasp(0.6, 0.99, prefer_class_score=0.8)
+    assert second.target_bin == "CuAl" and second.class_score == pytest.approx(0.99)
+    assert np.hypot(second.x - cual[0], second.y - cual[1]) < TINY.pixel_size
+    assert Grasp(0.85, 0.99, prefer_class_score=0.8).target_bin == "Cu"  # Sure enough.
+    # Both unsure: the network's best after all, not a push.
+    assert Grasp(0.6, 0.7, prefer_class_score=0.8).target_bin == "Cu"
+
+
+def test_sure_class_mask_refuses_grasps_closing_over_an_unsure_detection():
+    observation = SceneObservation([CU_PIECE, CUAL_PIECE])
+    heightmap = HeightmapFromObservation(observation, CLASSES, size=224, pixel_size=0.002)
+    angles = np.array([0.0, np.pi / 2])
+
+    def Sure(xy, rotation, scores):
+        allowed = SureClassMask(heightmap, angles, 0.08, scores, minimum_score=0.8)
+        row, column = np.round(heightmap.WorldToPixels([xy])[0]).astype(int)
+        return bool(allowed[rotation, row, column])
+
+    cu, cual = RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])
+    assert not Sure(cu, 1, (0.6, 0.9)) and Sure(cual, 1, (0.6, 0.9))
+    assert Sure(cu, 1, (0.8, 0.9))  # At the threshold: sure.
+    assert Sure((0.45, 0.15), 0, (0.1, 0.1))  # Bare floor closes over nothing unsure.
+    row, column = np.round(heightmap.WorldToPixels([cu])[0]).astype(int)
+    assert InstanceClosedOver(heightmap, np.pi / 2, row, column, 0.08) == 0
 
 
 def test_alg2_prefers_grasps_away_from_recent_failures_whatever_moved_since():

@@ -46,6 +46,7 @@ def test_scenario_file_with_every_section(tmp_path):
         ("scrap: {class_fractions: {Cu: 0.5, brass: 0.5}}\n", "brass"),
         ("episode: {push_grasp: {avoid_recent_failures: -1}}\n", "avoid_recent_failures"),
         ("episode: {push_grasp: {recent_failure_radius: -0.01}}\n", "recent_failure_radius"),
+        ("episode: {push_grasp: {prefer_class_score: 1.5}}\n", "prefer_class_score"),
     ],
 )
 def test_bad_scenarios_raise_one_clear_error(tmp_path, text, fragment):

@@ -25,6 +25,8 @@ allowed:
   piece pressed away before the pads close. (The first grasp of seed 0 in the Sec. VI-D
   run: a finger's link landed on a neighbour 57 mm from the grasp's middle, 17 mm beyond
   the pad's face.)
+- SureClassMask: the pads close over no detection the detector scored under a threshold:
+  its score is its confidence in the class, which names the bin.
 - WideGripMask: the piece's silhouette is at least a given width across where the pads'
   middles meet, meant to keep them from pinching a wire or an edge, which they hold weakly.
 - CentredGripMask: the piece lies on the closing axis near the grasp's middle, so that both
@@ -36,11 +38,12 @@ allowed:
 BestGraspLandingOnFloor is FingerLandingMask as a preference at each grasp's own opening: the
 best allowed grasp whose fingers, open as the grasp will descend, land on free floor.
 
-ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to.
+ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to;
+InstanceClosedOver names that piece's detection.
 """
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import cv2
 import numpy as np
@@ -245,6 +248,21 @@ def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) ->
     return PiecesClosedOver(heightmap, angles, opening).single_piece
 
 
+def SureClassMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
+                  scores: Sequence[float], minimum_score: float) -> np.ndarray:
+    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over no detection
+    (counted as SinglePieceMask counts them) whose score, ``scores[index]`` by the heightmap's
+    instance index, is under ``minimum_score``. The detector's score is its confidence in the
+    class it names, so the pieces it is unsure of, and the masks it merged over two pieces,
+    are left for a later look (score probe: README, Sec. VI-D)."""
+    unsure = [index for index, score in enumerate(scores) if score < minimum_score]
+    if not unsure:
+        return np.ones((len(angles), heightmap.size, heightmap.size), bool)
+    instances = np.where(np.isin(heightmap.instances, unsure), heightmap.instances, -1)
+    only_unsure = dataclasses.replace(heightmap, instances=instances.astype(np.int32))
+    return PiecesClosedOver(only_unsure, angles, opening).counts == 0
+
+
 def WideGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
                  minimum_chord: float) -> np.ndarray:
     """(R, S, S) bool: the pieces the pads close over (as SinglePieceMask counts them) are at
@@ -387,6 +405,19 @@ def ClassClosedOver(heightmap: Heightmap, theta: float, row: int, column: int,
     if not counts.any():
         return None
     return heightmap.classes[int(np.argmax(counts))]
+
+
+def InstanceClosedOver(heightmap: Heightmap, theta: float, row: int, column: int,
+                       opening: float) -> int | None:
+    """The heightmap instance (detection index) with the most cells in the region that pads
+    open by ``opening`` across ``theta`` close over at cell (row, column); None if none shows
+    there."""
+    (r0, r1, c0, c1), region = _ClosingRegionAt(heightmap, theta, row, column, opening)
+    inside = heightmap.instances[r0:r1, c0:c1][region]
+    inside = inside[inside >= 0]
+    if inside.size == 0:
+        return None
+    return int(np.bincount(inside).argmax())
 
 
 def BestAllowedGrasp(prediction: GraspPrediction, allowed: np.ndarray,

@@ -21,7 +21,8 @@ open fingers clear the tray walls, which the heightmap does not show; a grasp th
 on the unchanged scene is not repeated; (``single_piece_grasps``) the pads close over
 exactly one detected piece; and (``clear_finger_landing``, off by default) the open fingers
 land on free floor, not on a piece. With none left, the policy pushes. Of the grasps left, it
-prefers (``inner_grip_margin``, off by default) those whose middle lies inside a piece, then
+prefers (``prefer_class_score``, off by default) those over pieces the detector is sure of the
+class of, then (``inner_grip_margin``, off by default) those whose middle lies inside a piece, then
 (``centred_grip_reach``) those whose piece lies on the closing axis near the middle, then
 (``minimum_grip_chord``) those where the piece is wide enough across the pads' middles not to
 be a thin pinch, which the pads hold weakly.
@@ -43,7 +44,9 @@ from planning.gn.grasp_mask import (
     FittedOpening,
     FittedWallClearMask,
     InnerGripMask,
+    InstanceClosedOver,
     PiecesClosedOver,
+    SureClassMask,
     WallClearMask,
 )
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
@@ -116,9 +119,13 @@ class PushGraspPolicy:
         if self._config.fit_pregrasp_opening:
             opening = self.Opening(heightmap, prediction.theta, prediction.row,
                                    prediction.column)
+        closed_over = InstanceClosedOver(heightmap, prediction.theta, prediction.row,
+                                         prediction.column, self._motion.pregrasp_opening)
         return GraspAction(x=prediction.x, y=prediction.y, theta=prediction.theta,
                            target_bin=target_bin, confidence=prediction.confidence,
-                           opening=opening)
+                           opening=opening,
+                           class_score=(None if closed_over is None else
+                                        observation.detections[closed_over].score))
 
     def Opening(self, heightmap: Heightmap, theta: float, row: int, column: int) -> float:
         """The pads' opening for the descent of a grasp at (row, column) across ``theta``:
@@ -135,6 +142,8 @@ class PushGraspPolicy:
         (with ``single_piece_grasps``) closes over exactly one piece and (with
         ``clear_finger_landing``) lands its fingers on free floor; of those, the ones away from
         the grasps that failed in the last ``avoid_recent_failures`` actions, if any; of those
+        the ones whose pads close over no detection scored under ``prefer_class_score``, if
+        any; of those
         the ones whose middle lies ``inner_grip_margin`` inside a piece, if any; of those the
         ones whose piece lies on the axis within ``centred_grip_reach`` of the grasp's
         middle, if any; of those the ones whose pads close where the piece is at least
@@ -170,6 +179,13 @@ class PushGraspPolicy:
                                            config.recent_failure_radius, np.pi / 2)
             if away.any():
                 allowed = away  # A preference: with nothing else, the failed place again.
+        if config.prefer_class_score > 0.0:
+            sure = allowed & SureClassMask(
+                heightmap, angles, self._motion.pregrasp_opening,
+                [detection.score for detection in observation.detections],
+                config.prefer_class_score)
+            if sure.any():
+                allowed = sure  # A preference: an unsure piece is still grasped last.
         if config.inner_grip_margin > 0.0:
             inner = allowed & InnerGripMask(heightmap, angles, config.inner_grip_margin)
             if inner.any():
