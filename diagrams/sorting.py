@@ -24,7 +24,12 @@ from models.robot import TCP_FRAME_NAME
 from models.scrap.generator import GenerateScrapPieces, ScrapPiece
 from perception.camera_geometry import CameraModel
 from perception.ground_truth import GroundTruthDetector
-from perception.maskrcnn.close_look import WithSecondLooks
+from perception.maskrcnn.close_look import (
+    CloseLookPath,
+    LiftedLook,
+    LoadCloseLook,
+    WithSecondLooks,
+)
 from perception.maskrcnn.predictor import MaskRcnnPredictor, ShippedCheckpoint
 from perception.predictor_system import PredictorDetector
 from planning.bin_check import FloorDepth, TrayPixels
@@ -139,11 +144,15 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     classes_by_label = {piece.body_index: piece.piece_class for piece in tracked}
     camera = CameraModel(intrinsics=CameraIntrinsics(scenario), X_WC=layout.X_WCamera)
 
+    lifted_look = None
     if scenario.perception.detector == "maskrcnn":
         checkpoint = (ShippedCheckpoint() if not scenario.perception.checkpoint
                       else pathlib.Path(scenario.perception.checkpoint))
         predictor = MaskRcnnPredictor.Load(
             checkpoint, expected_classes=tuple(b.piece_class for b in scenario.bins))
+        if scenario.episode.bin_check.lifted_look:
+            lifted_look = LiftedLook(predictor, LoadCloseLook(
+                CloseLookPath(scenario.episode.bin_check.lifted_look), checkpoint))
         predictor = WithSecondLooks(predictor, checkpoint,
                                     close_look=scenario.perception.close_look,
                                     aluminium_check=scenario.perception.aluminium_check)
@@ -207,7 +216,7 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
                 regions=WorkspaceRegionsFromScenario(scenario), geometry=geometry,
                 episode=scenario.episode, initial_settle_time=scenario.pile.settle_time,
                 tray_pixels=TrayPixels(camera, workspace),
-                floor_depth=FloorDepth(camera, workspace)),
+                floor_depth=FloorDepth(camera, workspace), lifted_look=lifted_look),
     )
     for port in ("body_poses", "body_spatial_velocities", "contact_results"):
         builder.Connect(station.GetOutputPort(port), planner.GetInputPort(port))
@@ -216,6 +225,8 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     builder.Connect(detector.GetOutputPort("detections"), planner.GetInputPort("detections"))
     builder.Connect(station.GetOutputPort("camera.depth_image"),
                     planner.GetInputPort("depth_image"))
+    builder.Connect(station.GetOutputPort("camera.rgb_image"),
+                    planner.GetInputPort("rgb_image"))
     builder.Connect(planner.GetOutputPort("policy_request"),
                     policy_system.GetInputPort("request"))
     builder.Connect(planner.GetOutputPort("gripper_command"),

@@ -133,6 +133,9 @@ class ActionRecord:
     tray_unseen_area_lost: int | None = None
     # The area the whole tray lost, px (depth image; None without one or without a check).
     tray_total_area_lost: int | None = None
+    # The check's lifted look (episode.bin_check.lifted_look): its class of each silhouette
+    # that fell, largest first; empty without one.
+    lifted_look_classes: list[str] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass(frozen=True)

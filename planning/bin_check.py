@@ -12,9 +12,17 @@ Where the camera's depth image is connected, the check counts pixel by pixel ins
 pixels inside each class's masks of the first look whose surface fell (something left
 there), and those outside every mask, where a piece the detector missed stood. When such a
 piece went with the grasp its class is unknown, and the pieces go back over the tray.
+
+With a lifted look (``episode.bin_check.lifted_look``: the close look of
+perception/maskrcnn/close_look.py), the pixels whose surface fell are also the lifted pieces'
+silhouettes as the look before the grasp saw them, and the look classifies each from that
+frame: the class of what was lifted, whatever mask covered it. A mask the detector merged
+over a Cu piece lying on a CuAl one is called CuAl; the grasp lifts the Cu piece, its mask's
+area goes, and only the look at the lifted silhouette says Cu.
 """
 
 import dataclasses
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -26,6 +34,10 @@ from scrapsort.scenario import BinCheckConfig
 
 # BinCheck.bin for pieces to be released back over the tray (a mixed multi-pick).
 BACK_TO_TRAY = "tray"
+# How near a region that fell the pixels that rose are counted, px (LiftedSilhouettes): a
+# nudged piece's two crescents lie its width less the nudge apart, and the pieces are 6-12 mm
+# wide, 5-11 of the camera's 1.1 mm pixels.
+MOVED_RING = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +55,19 @@ class TrayView:
     # (H, W) float32, m: how far above the floor the depth image sees a surface (0 where no
     # surface returns, and off the tray's pixels); None without a depth image.
     height: np.ndarray | None = dataclasses.field(default=None, compare=False)
+    # The frame itself, for a lifted look: (H, W, 3) uint8 colour and (H, W) float32 depth,
+    # m (inf or 0: no return); None where not kept (the look after the carry needs neither).
+    rgb: np.ndarray | None = dataclasses.field(default=None, compare=False)
+    depth: np.ndarray | None = dataclasses.field(default=None, compare=False)
+
+
+class LiftedPieceClassifier(Protocol):
+    """Names the class of each of ``masks``, the (H, W) bool silhouettes of the pieces a grasp
+    lifted, from the frame the look before the grasp saw them in (rgb (H, W, 3) uint8, depth
+    (H, W) float32, m)."""
+
+    def __call__(self, rgb: np.ndarray, depth: np.ndarray,
+                 masks: list[np.ndarray]) -> list[str]: ...
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +86,9 @@ class BinCheck:
     unseen_area_lost: int | None = None
     # The area lost over the whole tray, px (None without depth).
     total_area_lost: int | None = None
+    # The lifted look's class of each lifted silhouette (LiftedSilhouettes), largest first;
+    # empty without a lifted look or when nothing large enough fell.
+    looked_classes: tuple[str, ...] = ()
 
 
 def _FloorSight(camera: CameraModel,
@@ -104,10 +132,12 @@ def HeightAboveFloor(depth: np.ndarray, floor_depth: np.ndarray) -> np.ndarray:
 
 
 def ViewTray(detections: list[Detection], tray_pixels: np.ndarray | None = None,
-             height: np.ndarray | None = None) -> TrayView:
+             height: np.ndarray | None = None, rgb: np.ndarray | None = None,
+             depth: np.ndarray | None = None) -> TrayView:
     """The class areas, class masks and median detection area of ``detections``, counting
     only their pixels in ``tray_pixels`` (TrayPixels) when given, and only the detections
-    with any there; and ``height`` (HeightAboveFloor) there, when given.
+    with any there; and ``height`` (HeightAboveFloor) there, when given; ``rgb`` and
+    ``depth`` are kept as given, for a lifted look.
     """
     masks = [(detection.piece_class, detection.mask if tray_pixels is None
               else detection.mask & tray_pixels) for detection in detections]
@@ -118,7 +148,8 @@ def ViewTray(detections: list[Detection], tray_pixels: np.ndarray | None = None,
     if height is not None and tray_pixels is not None:
         height = np.where(tray_pixels, height, 0.0).astype(np.float32)
     return TrayView(class_areas={c: int(union.sum()) for c, union in unions.items()},
-                    median_area=median, class_masks=unions, height=height)
+                    median_area=median, class_masks=unions, height=height, rgb=rgb,
+                    depth=depth)
 
 
 def _HeightLost(before: TrayView, after: TrayView, classes: tuple[str, ...],
@@ -144,8 +175,42 @@ def _HeightLost(before: TrayView, after: TrayView, classes: tuple[str, ...],
     return lost, Lost(~masked), int(fell.sum()) - int(rose.sum())
 
 
+def LiftedSilhouettes(before: TrayView, after: TrayView,
+                      config: BinCheckConfig) -> list[np.ndarray]:
+    """(H, W) bool masks, largest first: the connected regions (8-connected, after an opening
+    by a 3 x 3 square, which cuts thin crescents and the necks between them and the lifted
+    piece) of the pixels whose surface fell by ``config.height_change`` or more, each at
+    least ``config.lost_fraction`` of the median detection's area, and each with fewer
+    pixels whose surface rose as much within ``MOVED_RING`` px of it than half its own: the
+    pieces the grasp took, as the look before it saw them. A neighbour the fingers pushed
+    aside leaves a region that fell beside one that rose, about as large; it moved, it did
+    not go. Empty without both views' heights."""
+    if before.height is None or after.height is None or before.median_area <= 0:
+        return []
+    square = np.ones((3, 3), np.uint8)
+    change = before.height - after.height
+    fell = cv2.morphologyEx((change >= config.height_change).astype(np.uint8),
+                            cv2.MORPH_OPEN, square)
+    rose = cv2.morphologyEx((-change >= config.height_change).astype(np.uint8),
+                            cv2.MORPH_OPEN, square).astype(bool)
+    ring = np.ones((2 * MOVED_RING + 1,) * 2, np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(fell, connectivity=8)
+    minimum = config.lost_fraction * before.median_area
+    regions = []
+    for label in range(1, count):
+        area = int(stats[label, cv2.CC_STAT_AREA])
+        if area < minimum:
+            continue
+        region = labels == label
+        near = cv2.dilate(region.astype(np.uint8), ring).astype(bool)
+        if int((rose & near).sum()) < area / 2:
+            regions.append((area, label, region))
+    return [region for _, _, region in sorted(regions, key=lambda r: (-r[0], r[1]))]
+
+
 def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after: TrayView,
-             config: BinCheckConfig) -> BinCheck:
+             config: BinCheckConfig,
+             lifted_look: LiftedPieceClassifier | None = None) -> BinCheck:
     """The bin to release over: ``target_bin``, unless the target class lost less than
     ``config.kept_fraction`` of the median piece's area and exactly one other class lost at
     least ``config.lost_fraction`` of it, which then names the bin. A grasp that lifted
@@ -160,7 +225,13 @@ def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after:
     ``config.unseen_fraction`` of
     the median area lost where no mask was is a piece the detector missed: with
     ``config.return_unseen`` it also sends the pieces BACK_TO_TRAY, as one of them is of a
-    class nobody saw. Without depth the areas lost are the class areas' differences."""
+    class nobody saw. Without depth the areas lost are the class areas' differences.
+
+    Last, with ``lifted_look`` and the frame of the look before (``before.rgb``,
+    ``before.depth``) and both views' heights, unless the pieces already go BACK_TO_TRAY: the
+    look classifies each lifted silhouette (LiftedSilhouettes), and its class names the bin
+    when it names one class, whatever the masks' classes said; when it names two,
+    (``config.return_mixed``) BACK_TO_TRAY, a mixed multi-pick."""
     unseen = total = None
     if before.height is not None and after.height is not None:
         lost, unseen, total = _HeightLost(before, after, classes, config)
@@ -178,6 +249,16 @@ def CheckBin(target_bin: str, classes: tuple[str, ...], before: TrayView, after:
     if (unseen is not None and config.return_unseen and before.median_area > 0
             and unseen >= config.unseen_fraction * before.median_area):
         chosen = BACK_TO_TRAY
+    looked: tuple[str, ...] = ()
+    if (lifted_look is not None and before.rgb is not None and before.depth is not None
+            and chosen != BACK_TO_TRAY):
+        silhouettes = LiftedSilhouettes(before, after, config)
+        if silhouettes:
+            looked = tuple(lifted_look(before.rgb, before.depth, silhouettes))
+            if len(set(looked)) == 1:
+                chosen = looked[0]
+            elif config.return_mixed:
+                chosen = BACK_TO_TRAY
     return BinCheck(area_lost=lost, lifted_classes=lifted, bin=chosen,
                     median_area=before.median_area, unseen_area_lost=unseen,
-                    total_area_lost=total)
+                    total_area_lost=total, looked_classes=looked)

@@ -18,7 +18,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.sensors import ImageDepth32F
+from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
 from planning.actions import (
     CLUTTER_RADIUS,
@@ -33,6 +33,7 @@ from planning.bin_check import (
     BinCheck,
     CheckBin,
     HeightAboveFloor,
+    LiftedPieceClassifier,
     TrayView,
     ViewTray,
 )
@@ -151,6 +152,8 @@ class Planner(LeafSystem):
             its carry (episode.bin_check); optional: unconnected, no check runs.
         depth_image: ImageDepth32F, the camera's, read with the detections by the bin check
             to count the tray's pixels by height (with ``floor_depth``); optional.
+        rgb_image: ImageRgba8U, the camera's, kept with the look before a grasp for the bin
+            check's ``lifted_look``; optional, read only with one.
     Output ports:
         X_WT_desired: the commanded tcp pose (RigidTransform).
         gripper_command: the commanded pad opening, m.
@@ -163,8 +166,12 @@ class Planner(LeafSystem):
                  tcp_body_index: int, X_BT: RigidTransform,
                  regions: WorkspaceRegions, geometry: PrimitiveGeometry, episode: EpisodeConfig,
                  initial_settle_time: float, tray_pixels: np.ndarray | None = None,
-                 floor_depth: np.ndarray | None = None):
+                 floor_depth: np.ndarray | None = None,
+                 lifted_look: LiftedPieceClassifier | None = None):
         super().__init__()
+        # The bin check's look at the lifted pieces' silhouettes (bin_check.CheckBin); None:
+        # the masks' classes alone.
+        self._lifted_look = lifted_look
         # The image pixels over the tray floor (bin_check.TrayPixels), where the bin check
         # looks; None: the whole image. The depth each pixel reads on the bare floor
         # (bin_check.FloorDepth), for the heights; None: the check counts mask areas only.
@@ -198,6 +205,8 @@ class Planner(LeafSystem):
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
         self._depth_image = self.DeclareAbstractInputPort(
             "depth_image", AbstractValue.Make(ImageDepth32F()))
+        self._rgb_image = self.DeclareAbstractInputPort(
+            "rgb_image", AbstractValue.Make(ImageRgba8U()))
         self._classes = tuple(sorted(geometry.bin_centers))
 
         initial = PlannerState(
@@ -301,7 +310,7 @@ class Planner(LeafSystem):
                 and time >= carry[1]):
             check = CheckBin(state.action.target_bin, self._classes, state.tray_before,
                              self._ViewTray(context),
-                             self._episode.bin_check)
+                             self._episode.bin_check, self._lifted_look)
             updates["bin_check"] = check
             if check.bin != state.action.target_bin:
                 start = (time, plan.PoseAt(time), plan.OpeningAt(time))
@@ -388,7 +397,7 @@ class Planner(LeafSystem):
         if isinstance(action, GraspAction):
             plan = PlanGrasp(action, time, state.X_WT_hold, self._geometry)
             if self._episode.bin_check.enabled and self._detections.HasValue(context):
-                tray_before = self._ViewTray(context)
+                tray_before = self._ViewTray(context, keep_frame=self._lifted_look is not None)
         else:
             X_WBrush = poses[self._brush_body_index]
             if X_WBrush.rotation().matrix()[2, 2] < BRUSH_STANDING_COSINE:
@@ -407,13 +416,18 @@ class Planner(LeafSystem):
             tray_before=tray_before, bin_check=None,
         )
 
-    def _ViewTray(self, context) -> TrayView:
+    def _ViewTray(self, context, keep_frame: bool = False) -> TrayView:
         """The bin check's look at the tray: the detections, and the heights above the floor
-        where the depth image is connected."""
-        height = None
+        where the depth image is connected; with ``keep_frame``, the colour and depth images
+        too (for the lifted look), where both are connected."""
+        height = rgb = depth = None
         if self._floor_depth is not None and self._depth_image.HasValue(context):
-            height = HeightAboveFloor(self._depth_image.Eval(context).data, self._floor_depth)
-        return ViewTray(self._detections.Eval(context), self._tray_pixels, height)
+            depth = self._depth_image.Eval(context).data[:, :, 0].copy()
+            height = HeightAboveFloor(depth, self._floor_depth)
+        if keep_frame and self._rgb_image.HasValue(context):
+            rgb = self._rgb_image.Eval(context).data[:, :, :3].copy()
+        return ViewTray(self._detections.Eval(context), self._tray_pixels, height,
+                        rgb=rgb, depth=depth if rgb is not None else None)
 
     def _FollowClear(self, context, state: PlannerState) -> PlannerState:
         """Follows the clear's plan; then settles as after an action (nothing to judge)."""
@@ -500,6 +514,8 @@ class Planner(LeafSystem):
                                    else None),
             tray_total_area_lost=(state.bin_check.total_area_lost if state.bin_check
                                   else None),
+            lifted_look_classes=(list(state.bin_check.looked_classes) if state.bin_check
+                                 else []),
         )
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":

@@ -323,6 +323,13 @@ class BinCheckConfig:
     # miss no piece, so this acts on a trained detector's misses.
     return_unseen: bool = True
     unseen_fraction: float = 0.5
+    # For the maskrcnn detector: a lifted look, the close look (perception.close_look's kind of
+    # file, trained for perception.checkpoint, or "shipped") at the silhouettes of the pixels
+    # whose surface fell, cut from the frame before the grasp (bin_check.LiftedSilhouettes):
+    # their class names the bin (two classes: back to the tray, with return_mixed). It sees
+    # the piece that went, where a mask merged over two pieces names one class for both.
+    # Empty: none. Needs the depth image; the ground-truth detector's checks take none.
+    lifted_look: str = ""
 
 
 @dataclasses.dataclass

@@ -42,9 +42,11 @@ def ValidateScenario(scenario: Scenario) -> None:
     if (aluminium_check and aluminium_check != "shipped"
             and not pathlib.Path(aluminium_check).is_file()):
         raise UserInputError(f"perception.aluminium_check: {aluminium_check} is not a file")
-    close_look = scenario.perception.close_look
-    if close_look and close_look != "shipped" and not pathlib.Path(close_look).is_file():
-        raise UserInputError(f"perception.close_look: {close_look} is not a file")
+    for name, close_look in (("perception.close_look", scenario.perception.close_look),
+                             ("episode.bin_check.lifted_look",
+                              scenario.episode.bin_check.lifted_look)):
+        if close_look and close_look != "shipped" and not pathlib.Path(close_look).is_file():
+            raise UserInputError(f"{name}: {close_look} is not a file")
     if scenario.perception.detector not in ("ground_truth", "maskrcnn"):
         raise UserInputError(f"perception.detector: '{scenario.perception.detector}' is not "
                              "'ground_truth' or 'maskrcnn'")

@@ -279,3 +279,70 @@ def test_a_return_to_the_tray_releases_over_the_grasp_point():
                                [0.42, -0.03, 0.01 + motion.return_release_height], atol=1e-9)
     assert plan.OpeningAt(plan.phases["release"][0] - 1e-3) == 0.0
     assert plan.OpeningAt(plan.phases["release"][0] + 1e-3) == motion.pregrasp_opening
+
+
+class _GreyMeansCuAl:
+    """A lifted look stand-in: CuAl where a silhouette covers any grey pixel of the frame,
+    else Cu; it keeps the silhouettes it was shown."""
+
+    def __init__(self):
+        self.shown: list[np.ndarray] = []
+
+    def __call__(self, rgb, depth, masks):
+        self.shown += masks
+        grey = (rgb == 128).all(axis=2)
+        return ["CuAl" if (grey & mask).any() else "Cu" for mask in masks]
+
+
+def test_the_lifted_look_names_the_bin_from_the_silhouette_that_fell():
+    # A Cu piece (rows 0-9) lies on a CuAl one (rows 5-14, grey at rows 12-14); the detector
+    # merged both into one CuAl mask. The grasp lifts the Cu piece: its mask's class lost a
+    # piece's area, so the masks say CuAl; the look at what fell says Cu.
+    cu_on_top = (slice(0, 10), slice(0, 10), 0.015)
+    cual_below = (slice(5, 15), slice(0, 10), 0.01)
+    merged = _Detection("CuAl", slice(0, 15), slice(0, 10))
+    apart = _Detection("Cu", *CUAL[:2])
+    rgb = np.full((40, 40, 3), 60, np.uint8)
+    rgb[12:15, 0:10] = 128
+    depth = np.ones((40, 40), np.float32)
+    before = ViewTray([merged, apart], height=_Heights(cual_below, cu_on_top, CUAL), rgb=rgb,
+                      depth=depth)
+    after = ViewTray([_Detection("CuAl", *cual_below[:2]), apart],
+                     height=_Heights(cual_below, CUAL))
+    config = BinCheckConfig(mask_margin=0)
+    assert CheckBin("CuAl", CLASSES, before, after, config).bin == "CuAl"
+    look = _GreyMeansCuAl()
+    check = CheckBin("CuAl", CLASSES, before, after, config, look)
+    assert check.bin == "Cu" and check.looked_classes == ("Cu",)
+    # It saw the Cu piece's silhouette where the CuAl piece's top no longer hides it: rows
+    # 0-4 (floor below now), rows 5-9 (the CuAl piece's top, 5 mm lower, below now).
+    assert len(look.shown) == 1 and look.shown[0].sum() == 100
+    assert look.shown[0][0:10, 0:10].all()
+    # Both lifted together fell as one silhouette, grey in it: CuAl. (The look does not part
+    # touching pieces; the masks' mixed-pick test is all that can.)
+    both_gone = ViewTray([apart], height=_Heights(CUAL))
+    assert CheckBin("CuAl", CLASSES, before, both_gone, config, look).bin == "CuAl"
+    # Two silhouettes of two classes (the piece apart went too, and the look calls it CuAl):
+    # a mixed multi-pick, back over the tray; kept in the bin with return_mixed off.
+    rgb[20:30, 20:30] = 128
+    nothing_left = ViewTray([], height=_Heights(cual_below))
+    mixed = CheckBin("CuAl", CLASSES, before, nothing_left, config, look)
+    assert sorted(mixed.looked_classes) == ["Cu", "CuAl"] and mixed.bin == BACK_TO_TRAY
+    kept = CheckBin("CuAl", CLASSES, before, nothing_left,
+                    BinCheckConfig(mask_margin=0, return_mixed=False), look)
+    assert kept.bin != BACK_TO_TRAY
+    # The piece apart nudged 7 px aside instead: 70 px fell where it was (over half the
+    # median detection, 125 px) and 70 rose beside, 3 px apart; it moved, it did not go, and
+    # the lifted Cu piece alone is looked at.
+    look.shown.clear()
+    nudged = ViewTray([], height=_Heights(cual_below, (slice(20, 30), slice(27, 37), 0.01)))
+    assert CheckBin("CuAl", CLASSES, before, nudged, config, look).looked_classes == ("Cu",)
+    assert len(look.shown) == 1
+    # Nothing fell (a miss): no silhouette, no look, the masks' bin.
+    look.shown.clear()
+    same = ViewTray([merged, apart], height=_Heights(cual_below, cu_on_top, CUAL))
+    assert CheckBin("CuAl", CLASSES, before, same, config, look).bin == "CuAl"
+    assert not look.shown
+    # Without the frame kept before the grasp, no look either.
+    plain = ViewTray([merged, apart], height=_Heights(cual_below, cu_on_top, CUAL))
+    assert CheckBin("CuAl", CLASSES, plain, after, config, look).looked_classes == ()

@@ -16,6 +16,7 @@ from perception.maskrcnn.close_look import (
     CloseLookPredictor,
     FitCloseLook,
     FrameLayers,
+    LiftedLook,
     LoadCloseLook,
     PiecePatch,
     PiecePatches,
@@ -166,6 +167,9 @@ def test_the_shipped_close_look_fits_the_shipped_network_and_is_opt_in():
     with pytest.raises(UserInputError, match="is not a file"):
         LoadScenario(name_or_file="default",
                      overrides="{perception: {close_look: /no/such/look.pt}}")
+    with pytest.raises(UserInputError, match="lifted_look: /no/such/look.pt is not a file"):
+        LoadScenario(name_or_file="default",
+                     overrides="{episode: {bin_check: {lifted_look: /no/such/look.pt}}}")
 
 
 def test_the_close_look_turns_a_call_the_network_got_wrong():
@@ -201,6 +205,11 @@ def test_the_close_look_turns_a_call_the_network_got_wrong():
             return [Detection(mask=m, piece_class="Cu", score=0.9, box=BoundingBox(m))
                     for m in masks]
 
-    looked = CloseLookPredictor(_Network(), CloseLook(
-        network=_Spotter(), config=TINY, classes=["Cu", "CuAl"], checkpoint_sha256=""))
+    close_look = CloseLook(network=_Spotter(), config=TINY, classes=["Cu", "CuAl"],
+                           checkpoint_sha256="")
+    looked = CloseLookPredictor(_Network(), close_look)
     assert [d.piece_class for d in looked.Predict(frame)] == ["Cu", "CuAl"]
+    # The bin check's lifted look classifies silhouettes the same way, in the order given.
+    lifted = LiftedLook(_Network(), close_look)
+    assert lifted(frame, np.ones((60, 120), np.float32), masks[::-1]) == ["CuAl", "Cu"]
+    assert lifted(frame, np.ones((60, 120), np.float32), []) == []

@@ -33,7 +33,7 @@ from perception.datasets.coco import (
     MergeSplits,
     WriteJsonAtomically,
 )
-from perception.detections import Detection
+from perception.detections import BoundingBox, Detection
 from perception.evaluation.matching import MaskIou
 from perception.maskrcnn.config import (
     CLOSE_LOOK_CONFIGS,
@@ -168,14 +168,42 @@ class CloseLookPredictor:
 
     def Predict(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> list[Detection]:
         detections = self.predictor.Predict(rgb, depth)
-        if not detections:
-            return detections
-        layers = MakeFrameLayers(self.predictor, rgb, depth)
-        patches = np.stack([PiecePatch(layers, d.mask, d.box, self.close_look.config)
-                            for d in detections])
-        calls = ClassProbabilities(self.close_look.network, patches).argmax(axis=1)
-        return [dataclasses.replace(d, piece_class=self.classes[int(call)])
+        calls = ClassifyMasks(self.predictor, self.close_look, rgb, depth,
+                              [(d.mask, d.box) for d in detections])
+        return [dataclasses.replace(d, piece_class=call)
                 for d, call in zip(detections, calls, strict=True)]
+
+
+def ClassifyMasks(predictor: MaskRcnnPredictor, close_look: CloseLook, rgb: np.ndarray,
+                  depth: np.ndarray | None,
+                  pieces: Sequence[tuple[np.ndarray, tuple[int, int, int, int]]]) -> list[str]:
+    """The close look's class of each (mask, box) of ``pieces`` in the frame (rgb, depth),
+    with the crop and white balance of ``predictor``, the network it was trained for."""
+    if not pieces:
+        return []
+    layers = MakeFrameLayers(predictor, rgb, depth)
+    patches = np.stack([PiecePatch(layers, mask, box, close_look.config)
+                        for mask, box in pieces])
+    calls = ClassProbabilities(close_look.network, patches).argmax(axis=1)
+    return [predictor.classes[int(call)] for call in calls]
+
+
+class LiftedLook:
+    """The close look at what a grasp lifted (planning/bin_check.LiftedPieceClassifier): each
+    lifted silhouette, cut from the frame before the grasp as a detection's mask would be,
+    classified by ``close_look``. ``predictor`` is the network the close look was trained for:
+    its crop and white balance make the patches' frame."""
+
+    def __init__(self, predictor: MaskRcnnPredictor, close_look: CloseLook):
+        if list(close_look.classes) != list(predictor.classes):
+            raise DatasetError(f"the close look knows classes {close_look.classes}, the "
+                               f"network {predictor.classes}")
+        self.predictor, self.close_look = predictor, close_look
+
+    def __call__(self, rgb: np.ndarray, depth: np.ndarray,
+                 masks: list[np.ndarray]) -> list[str]:
+        return ClassifyMasks(self.predictor, self.close_look, rgb, depth,
+                             [(mask, BoundingBox(mask)) for mask in masks])
 
 
 @dataclasses.dataclass(frozen=True)
