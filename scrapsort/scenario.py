@@ -214,8 +214,10 @@ class PushGraspConfig:
     # confidence in its class, the bin the piece goes to; in piles the detections of the wrong
     # class, and masks merged over two pieces, score low. A piece left now is seen again
     # after the next grasp, often freer. Taken before the grip preferences below; with no
-    # such grasp, the best of the others.
-    prefer_class_score: float = 0.0
+    # such grasp, the best of the others. Ground-truth detections all score 1. 0.95 since
+    # 2026-12-24: over the ten Sec. VI-D piles it sorted 171 pieces with 16 in a wrong bin in
+    # 220 actions, against 165, 22 and 208 with none (README, Sec. VI-D).
+    prefer_class_score: float = 0.95
     # Take only grasps whose pads close over one detected piece (grasp_mask.SinglePieceMask):
     # a multi-pick of mixed classes sorts one of them wrongly. With none left, push.
     single_piece_grasps: bool = True

@@ -122,13 +122,14 @@ def test_alg2_prefers_pieces_the_detector_is_sure_of_the_class_of():
         assert isinstance(grasp, GraspAction)
         return grasp
 
-    unsure_cu = Grasp(0.6, 0.99)
-    assert unsure_cu.target_bin == "Cu"  # Off by default: the network's best.
+    unsure_cu = Grasp(0.6, 0.99, prefer_class_score=0.0)
+    assert unsure_cu.target_bin == "Cu"  # Off: the network's best.
     assert unsure_cu.class_score == pytest.approx(0.6)  # Recorded with the grasp.
     second = Grasp(0.6, 0.99, prefer_class_score=0.8)
     assert second.target_bin == "CuAl" and second.class_score == pytest.approx(0.99)
     assert np.hypot(second.x - cual[0], second.y - cual[1]) < TINY.pixel_size
     assert Grasp(0.85, 0.99, prefer_class_score=0.8).target_bin == "Cu"  # Sure enough.
+    assert Grasp(0.85, 0.99).target_bin == "CuAl"  # The default, 0.95, is stricter.
     # Both unsure: the network's best after all, not a push.
     assert Grasp(0.6, 0.7, prefer_class_score=0.8).target_bin == "Cu"
 

@@ -1,7 +1,8 @@
 # Named scenarios of the sort station. Each entry is a Scenario (scrapsort/scenario.py); fields
 # left out keep their defaults. Entries reuse one another with YAML anchors and merge keys.
 
-# The default episode: 20 mixed Cu/CuAl pieces dropped as a pile, seed 0, the best policy,
+# The default episode: 20 mixed Cu/CuAl pieces dropped as a pile, seed 0, the best policy
+# (it grasps the pieces the network is sure of first, episode.push_grasp.prefer_class_score),
 # sorting with what the camera sees (the shipped Mask R-CNN; its close look is opt-in,
 # `perception: {close_look: shipped}`: in the Sec. VI-D trials it let more mixed multi-picks
 # into the CuAl bin than it saved single pieces, README, Sec. VI-D).
