@@ -21,8 +21,9 @@ open fingers clear the tray walls, which the heightmap does not show; a grasp th
 on the unchanged scene is not repeated; (``single_piece_grasps``) the pads close over
 exactly one detected piece; and (``clear_finger_landing``, off by default) the open fingers
 land on free floor, not on a piece. With none left, the policy pushes. Of the grasps left, it
-prefers (``prefer_class_score``, off by default) those over pieces the detector is sure of the
-class of, then (``inner_grip_margin``, off by default) those whose middle lies inside a piece, then
+prefers (``prefer_class_score``, 0.95 by default) those over pieces the detector is sure of
+the class of, then (``inner_grip_margin``, off by default) those whose middle lies inside a
+piece, then
 (``centred_grip_reach``) those whose piece lies on the closing axis near the middle, then
 (``minimum_grip_chord``) those where the piece is wide enough across the pads' middles not to
 be a thin pinch, which the pads hold weakly.
