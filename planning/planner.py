@@ -422,10 +422,12 @@ class Planner(LeafSystem):
         too (for the lifted look), where both are connected."""
         height = rgb = depth = None
         if self._floor_depth is not None and self._depth_image.HasValue(context):
-            depth = self._depth_image.Eval(context).data[:, :, 0].copy()
+            depth = self._depth_image.Eval(context).data[:, :, 0]
             height = HeightAboveFloor(depth, self._floor_depth)
-        if keep_frame and self._rgb_image.HasValue(context):
+        if keep_frame and depth is not None and self._rgb_image.HasValue(context):
+            # Copies: the view outlives the images the ports hold now.
             rgb = self._rgb_image.Eval(context).data[:, :, :3].copy()
+            depth = depth.copy()
         return ViewTray(self._detections.Eval(context), self._tray_pixels, height,
                         rgb=rgb, depth=depth if rgb is not None else None)
 

@@ -214,6 +214,9 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
     by_class = {}
     for record in grasps:
         by_class.setdefault(record["parameters"].get("target_bin", "?"), []).append(record)
+    by_score: dict[str, list[dict]] = {}
+    for record in grasps:
+        by_score.setdefault(_ClassScoreBin(record), []).append(record)
     by_clutter = {label: _GraspStats([r for r in grasps if _ClutterBin(r) == label])
                   for label in map(_ClutterLabel, CLUTTER_BINS)}
     width_labels = [*WIDTH_AT_CLOSE_LABELS, "?"]
@@ -267,10 +270,8 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
             label: causes_by_width[label] for label in width_labels
             if label in causes_by_width},
         "grasp_failure_causes_by_confidence": CausesBy(ConfidenceBin),
-        "grasps_by_class_score": {
-            label: _GraspStats(group) for label in
-            sorted({_ClassScoreBin(r) for r in grasps}, key=lambda b: (b == "?", b))
-            if (group := [r for r in grasps if _ClassScoreBin(r) == label])},
+        "grasps_by_class_score": {label: _GraspStats(by_score[label]) for label in
+                                  sorted(by_score, key=lambda b: (b == "?", b))},
         "grasp_failure_causes_by_class_score": CausesBy(_ClassScoreBin),
         "confidence_calibration": calibration,
         "confidence_auc": ConfidenceAuc(grasps),

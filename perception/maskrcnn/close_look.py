@@ -158,9 +158,7 @@ class CloseLookPredictor:
     """A Mask R-CNN predictor whose detections' classes are the close look's."""
 
     def __init__(self, predictor: MaskRcnnPredictor, close_look: CloseLook):
-        if list(close_look.classes) != list(predictor.classes):
-            raise DatasetError(f"the close look knows classes {close_look.classes}, the "
-                               f"network {predictor.classes}")
+        _CheckClasses(predictor, close_look)
         self.predictor, self.close_look = predictor, close_look
         self.classes, self.uses_depth = predictor.classes, predictor.uses_depth
         self.config = predictor.config
@@ -172,6 +170,13 @@ class CloseLookPredictor:
                               [(d.mask, d.box) for d in detections])
         return [dataclasses.replace(d, piece_class=call)
                 for d, call in zip(detections, calls, strict=True)]
+
+
+def _CheckClasses(predictor: MaskRcnnPredictor, close_look: CloseLook) -> None:
+    """DatasetError unless ``close_look`` knows the classes of ``predictor``, in its order."""
+    if list(close_look.classes) != list(predictor.classes):
+        raise DatasetError(f"the close look knows classes {close_look.classes}, the "
+                           f"network {predictor.classes}")
 
 
 def ClassifyMasks(predictor: MaskRcnnPredictor, close_look: CloseLook, rgb: np.ndarray,
@@ -195,9 +200,7 @@ class LiftedLook:
     its crop and white balance make the patches' frame."""
 
     def __init__(self, predictor: MaskRcnnPredictor, close_look: CloseLook):
-        if list(close_look.classes) != list(predictor.classes):
-            raise DatasetError(f"the close look knows classes {close_look.classes}, the "
-                               f"network {predictor.classes}")
+        _CheckClasses(predictor, close_look)
         self.predictor, self.close_look = predictor, close_look
 
     def __call__(self, rgb: np.ndarray, depth: np.ndarray,
