@@ -18,6 +18,8 @@ class GraspAction:
         class_score: The detector's score of the piece the pads close over (the detection
             with the most cells between them), its confidence in the class that names the
             bin; None where the policy saw no detection there or uses none.
+        fingertip_height: How far above the tray floor the fingertips stop for the close, m;
+            None: the motion config's ``fingertip_clearance`` (they skim the floor).
     """
 
     x: float
@@ -27,6 +29,7 @@ class GraspAction:
     confidence: float = 1.0
     opening: float | None = None
     class_score: float | None = None
+    fingertip_height: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -586,4 +586,6 @@ def _ActionParameters(action: Action) -> dict:
             parameters["opening"] = round(action.opening, 5)
         if action.class_score is not None:
             parameters["class_score"] = round(action.class_score, 4)
+        if action.fingertip_height is not None:
+            parameters["fingertip_height"] = round(action.fingertip_height, 5)
     return parameters

@@ -53,7 +53,8 @@ def PlanGrasp(action: GraspAction, start_time: float, X_WT_start: RigidTransform
     builder.SetOpening(opening)  # The pads narrow on the way.
     builder.MoveTo(TopDownGripperPose(action.x, action.y, z_travel, theta),
                    motion.move_duration, "move_to_grasp")
-    _ApproachCloseLift(builder, action.x, action.y, theta, geometry, opening)
+    _ApproachCloseLift(builder, action.x, action.y, theta, geometry, opening,
+                       action.fingertip_height)
     _CarryAndRelease(builder, action.target_bin, theta, geometry)
     return builder.Build()
 
@@ -194,12 +195,15 @@ def PlanGraspLift(x: float, y: float, theta: float, start_time: float,
 
 
 def _ApproachCloseLift(builder: MotionBuilder, x: float, y: float, theta: float,
-                       geometry: PrimitiveGeometry, opening: float | None = None) -> None:
-    """From above (x, y): down to the pre-grasp height, approach, close (from ``opening``,
-    by default the pre-grasp opening), lift to travel."""
+                       geometry: PrimitiveGeometry, opening: float | None = None,
+                       fingertip_height: float | None = None) -> None:
+    """From above (x, y): down to the pre-grasp height, approach until the fingertips are
+    ``fingertip_height`` above the floor (by default the motion's fingertip clearance),
+    close (from ``opening``, by default the pre-grasp opening), lift to travel."""
     motion = geometry.motion
     floor = geometry.floor_height
-    z_grasp = floor + motion.fingertip_clearance + FINGERTIP_BEYOND_TCP
+    z_grasp = floor + (motion.fingertip_clearance if fingertip_height is None
+                       else fingertip_height) + FINGERTIP_BEYOND_TCP
     builder.MoveTo(TopDownGripperPose(x, y, floor + motion.pregrasp_height, theta),
                    motion.approach_duration / 2)
     builder.MoveTo(TopDownGripperPose(x, y, z_grasp, theta), motion.approach_duration,

@@ -271,6 +271,15 @@ class PushGraspConfig:
     # can then be closed on across, rather than at its end by one pad. Off by default (measured
     # only together with prefer_fitted_landing).
     walls_at_fitted_opening: bool = False
+    # Close the pads this far below the top of the piece they close over, m, as the depth
+    # image sees it (grasp_mask.TopClosedOver: its highest heightmap cell between the pads),
+    # not at the floor; never lower than motion.fingertip_clearance. On the floor a piece's
+    # top is its thickness (8-12 mm for an unflattened tube), so the fingertips still skim
+    # the floor; a piece lying on another is closed on above the one under it, which pads
+    # at the floor lift with it (a multi-pick, of mixed classes where the two differ). Under
+    # a piece's thickness and over half of it, so that the pads close below its mid-plane.
+    # 0: always at the floor.
+    grasp_below_top: float = 0.0
 
 
 @dataclasses.dataclass

@@ -63,6 +63,9 @@ def ValidateScenario(scenario: Scenario) -> None:
                  "prefer_class_score"):
         if not 0.0 <= getattr(scenario.episode.push_grasp, name) <= 1.0:
             raise UserInputError(f"episode.push_grasp.{name} must be within 0 to 1")
+    if scenario.episode.push_grasp.grasp_below_top < 0.0:
+        raise UserInputError("episode.push_grasp.grasp_below_top must not be negative (the "
+                             "pads would close above the piece)")
     if scenario.episode.push_grasp.push_candidates < 1:
         raise UserInputError("episode.push_grasp.push_candidates must be at least 1")
     if not scenario.episode.push_grasp.fitted_opening_clearance > 0.0:

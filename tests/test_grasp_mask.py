@@ -8,6 +8,7 @@ from gn_scenes import (
     CLASSES,
     CU_PIECE,
     CUAL_PIECE,
+    FLOOR_DEPTH,
     TINY,
     WORKSPACE,
     RectangleCenter,
@@ -29,6 +30,7 @@ from planning.gn.grasp_mask import (
     InstanceClosedOver,
     SinglePieceMask,
     SureClassMask,
+    TopClosedOver,
     WallClearMask,
     WideGripMask,
 )
@@ -132,6 +134,34 @@ def test_alg2_prefers_pieces_the_detector_is_sure_of_the_class_of():
     assert Grasp(0.85, 0.99).target_bin == "CuAl"  # The default, 0.95, is stricter.
     # Both unsure: the network's best after all, not a push.
     assert Grasp(0.6, 0.7, prefer_class_score=0.8).target_bin == "Cu"
+
+
+def test_alg2_closes_the_pads_below_the_seen_top_of_the_piece_not_at_the_floor():
+    """The Cu piece stands 20 mm above the floor (lying on another the camera does not see
+    apart), the CuAl one 5 mm: below the Cu piece's top by ``grasp_below_top`` the pads
+    close above the floor; below the CuAl piece's, at the floor."""
+    cu, cual = RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])
+    observation = SceneObservation([CU_PIECE, CUAL_PIECE])
+    depth = observation.depth_image.copy()
+    depth[observation.detections[0].mask] = FLOOR_DEPTH - 0.020
+    observation = dataclasses.replace(observation, depth_image=depth)
+
+    def Grasp(xy, **config):
+        policy = PushGraspPolicy(StubNetwork(0.95, xy, theta=np.pi / 2),
+                                 PushGraspConfig(**config), MotionConfig())
+        grasp = policy(observation, np.random.default_rng(0))
+        assert isinstance(grasp, GraspAction)
+        return grasp
+
+    assert Grasp(cu).fingertip_height is None  # Off by default: at the floor.
+    # The camera looks nearly straight down: the top reads 20 mm to within a millimetre.
+    assert Grasp(cu, grasp_below_top=0.007).fingertip_height == pytest.approx(0.013, abs=1e-3)
+    assert Grasp(cual, grasp_below_top=0.007).fingertip_height == 0.0  # Never under it.
+    heightmap = HeightmapFromObservation(observation, CLASSES, size=224, pixel_size=0.002)
+    row, column = np.round(heightmap.WorldToPixels([cu])[0]).astype(int)
+    assert TopClosedOver(heightmap, np.pi / 2, row, column, 0.08, 0) == pytest.approx(
+        0.020, abs=1e-3)
+    assert TopClosedOver(heightmap, np.pi / 2, row, column, 0.08, 1) is None  # Not there.
 
 
 def test_sure_class_mask_refuses_grasps_closing_over_an_unsure_detection():

@@ -12,7 +12,7 @@ from planning.actions import ActionRecord, GraspAction
 from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.motion import TopDownGripperPose
 from planning.planner import ARM_STUCK_ERROR, FailedGrasps, Mode, Planner
-from planning.primitives import PlanGrasp, PrimitiveGeometry
+from planning.primitives import FINGERTIP_BEYOND_TCP, PlanGrasp, PrimitiveGeometry
 from scrapsort.scenario import EpisodeConfig, MotionConfig
 
 # Body indices of the fixed poses: the world, the tcp's body, one piece, the brush, the two
@@ -117,6 +117,23 @@ def test_a_grasp_with_its_own_opening_narrows_the_pads_on_the_way_and_opens_them
         release_start, _ = plan.phases["release"]
         assert plan.OpeningAt(release_start) == full
     assert Plan(0.03).end_time < Plan(None).end_time
+
+
+def test_a_grasp_with_a_fingertip_height_closes_that_far_above_the_floor():
+    geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
+                                 bin_centers={"Cu": BIN_CU}, motion=MotionConfig(),
+                                 gripper_speed=0.1, X_WBrushHome=RigidTransform())
+
+    def TcpAtClose(fingertip_height):
+        plan = PlanGrasp(GraspAction(x=0.45, y=0.0, theta=0.0, target_bin="Cu",
+                                     fingertip_height=fingertip_height), 0.0, X_WT_HOME,
+                         geometry)
+        close_start, close_end = plan.phases["close"]
+        return plan.PoseAt((close_start + close_end) / 2).translation()[2]
+
+    floor_tcp = 0.01 + MotionConfig().fingertip_clearance + FINGERTIP_BEYOND_TCP
+    assert TcpAtClose(None) == pytest.approx(floor_tcp)
+    assert TcpAtClose(0.013) == pytest.approx(0.01 + 0.013 + FINGERTIP_BEYOND_TCP)
 
 
 def test_the_policy_is_told_every_grasp_that_sorted_nothing():

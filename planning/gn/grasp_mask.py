@@ -39,7 +39,8 @@ BestGraspLandingOnFloor is FingerLandingMask as a preference at each grasp's own
 best allowed grasp whose fingers, open as the grasp will descend, land on free floor.
 
 ClassClosedOver names the class of the piece a grasp closes over, the bin it goes to;
-InstanceClosedOver names that piece's detection.
+InstanceClosedOver names that piece's detection, and TopClosedOver how high its top stands
+between the pads (the policy's ``grasp_below_top`` closes the pads below it).
 """
 
 import dataclasses
@@ -418,6 +419,19 @@ def InstanceClosedOver(heightmap: Heightmap, theta: float, row: int, column: int
     if inside.size == 0:
         return None
     return int(np.bincount(inside).argmax())
+
+
+def TopClosedOver(heightmap: Heightmap, theta: float, row: int, column: int, opening: float,
+                  instance: int) -> float | None:
+    """The height above the floor of the highest cell of detection ``instance`` in the
+    region that pads open by ``opening`` across ``theta`` close over at cell (row, column),
+    m: the top of that piece between the pads, as the camera sees it; None if none of its
+    cells shows there."""
+    (r0, r1, c0, c1), region = _ClosingRegionAt(heightmap, theta, row, column, opening)
+    cells = region & (heightmap.instances[r0:r1, c0:c1] == instance)
+    if not cells.any():
+        return None
+    return float(heightmap.heights[r0:r1, c0:c1][cells].max())
 
 
 def BestAllowedGrasp(prediction: GraspPrediction, allowed: np.ndarray,

@@ -48,6 +48,7 @@ from planning.gn.grasp_mask import (
     InstanceClosedOver,
     PiecesClosedOver,
     SureClassMask,
+    TopClosedOver,
     WallClearMask,
 )
 from planning.gn.heightmap import Heightmap, HeightmapFromObservation
@@ -122,11 +123,18 @@ class PushGraspPolicy:
                                    prediction.column)
         closed_over = InstanceClosedOver(heightmap, prediction.theta, prediction.row,
                                          prediction.column, self._motion.pregrasp_opening)
+        fingertip_height = None
+        if self._config.grasp_below_top > 0.0 and closed_over is not None:
+            top = TopClosedOver(heightmap, prediction.theta, prediction.row,
+                                prediction.column, self._motion.pregrasp_opening, closed_over)
+            fingertip_height = max(self._motion.fingertip_clearance,
+                                   top - self._config.grasp_below_top)
         return GraspAction(x=prediction.x, y=prediction.y, theta=prediction.theta,
                            target_bin=target_bin, confidence=prediction.confidence,
                            opening=opening,
                            class_score=(None if closed_over is None else
-                                        observation.detections[closed_over].score))
+                                        observation.detections[closed_over].score),
+                           fingertip_height=fingertip_height)
 
     def Opening(self, heightmap: Heightmap, theta: float, row: int, column: int) -> float:
         """The pads' opening for the descent of a grasp at (row, column) across ``theta``:
