@@ -155,7 +155,6 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
                 CloseLookPath(scenario.episode.bin_check.lifted_look), checkpoint))
         predictor = WithSecondLooks(predictor, checkpoint,
                                     close_look=scenario.perception.close_look,
-                                    second_opinion=scenario.perception.second_opinion,
                                     aluminium_check=scenario.perception.aluminium_check)
         detector = builder.AddNamedSystem("perception", PredictorDetector(predictor))
         builder.Connect(station.GetOutputPort("camera.rgb_image"),

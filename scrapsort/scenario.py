@@ -390,12 +390,6 @@ class PerceptionConfig:
     # for the one trained for the shipped checkpoint; empty: the network's classes (the
     # default scenario's). The ground-truth detector, exact, takes no second look.
     close_look: str = ""
-    # For "maskrcnn": the close look (the same kind of file) as a second opinion: the
-    # network's classes stay, each detection scored the lower of the network's score and
-    # the close look's probability of its class, which the policy's
-    # ``episode.push_grasp.prefer_class_score`` reads; empty: the network's scores. Not
-    # with ``close_look``.
-    second_opinion: str = ""
 
 
 @dataclasses.dataclass

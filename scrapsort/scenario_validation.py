@@ -43,15 +43,10 @@ def ValidateScenario(scenario: Scenario) -> None:
             and not pathlib.Path(aluminium_check).is_file()):
         raise UserInputError(f"perception.aluminium_check: {aluminium_check} is not a file")
     for name, close_look in (("perception.close_look", scenario.perception.close_look),
-                             ("perception.second_opinion", scenario.perception.second_opinion),
                              ("episode.bin_check.lifted_look",
                               scenario.episode.bin_check.lifted_look)):
         if close_look and close_look != "shipped" and not pathlib.Path(close_look).is_file():
             raise UserInputError(f"{name}: {close_look} is not a file")
-    if scenario.perception.second_opinion and scenario.perception.close_look:
-        raise UserInputError("perception.close_look and perception.second_opinion: name one "
-                             "(the close look replaces the classes, the second opinion "
-                             "scores them)")
     if scenario.perception.detector not in ("ground_truth", "maskrcnn"):
         raise UserInputError(f"perception.detector: '{scenario.perception.detector}' is not "
                              "'ground_truth' or 'maskrcnn'")

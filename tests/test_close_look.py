@@ -18,13 +18,10 @@ from perception.maskrcnn.close_look import (
     FrameLayers,
     LiftedLook,
     LoadCloseLook,
-    MaskProbabilities,
     PiecePatch,
     PiecePatches,
     SaveCloseLook,
-    SecondOpinionPredictor,
     TrainCloseLook,
-    WithSecondLooks,
     WrongCalls,
 )
 from perception.maskrcnn.config import CLOSE_LOOK_CONFIGS, TRAY_REFERENCE_RGB
@@ -175,9 +172,9 @@ def test_the_shipped_close_look_fits_the_shipped_network_and_is_opt_in():
                      overrides="{episode: {bin_check: {lifted_look: /no/such/look.pt}}}")
 
 
-def _SpotterScene():
-    """Two drawn Cu bars, the second with a grey spot; a stand-in network that calls both Cu
-    at 0.9; and a close look whose CuAl logit is the patch's brightest blue."""
+def test_the_close_look_turns_a_call_the_network_got_wrong():
+    """A stand-in network calls both drawn pieces Cu; a close look that answers CuAl for a
+    patch with a grey spot turns that one only."""
 
     class _Spotter(torch.nn.Module):  # Logit CuAl: the patch's brightest-blue pixel.
         head = torch.nn.Linear(1, 2)
@@ -210,46 +207,9 @@ def _SpotterScene():
 
     close_look = CloseLook(network=_Spotter(), config=TINY, classes=["Cu", "CuAl"],
                            checkpoint_sha256="")
-    return frame, masks, _Network(), close_look
-
-
-def test_the_close_look_turns_a_call_the_network_got_wrong():
-    """A stand-in network calls both drawn pieces Cu; a close look that answers CuAl for a
-    patch with a grey spot turns that one only."""
-    frame, masks, network, close_look = _SpotterScene()
-    looked = CloseLookPredictor(network, close_look)
+    looked = CloseLookPredictor(_Network(), close_look)
     assert [d.piece_class for d in looked.Predict(frame)] == ["Cu", "CuAl"]
     # The bin check's lifted look classifies silhouettes the same way, in the order given.
-    lifted = LiftedLook(network, close_look)
+    lifted = LiftedLook(_Network(), close_look)
     assert lifted(frame, np.ones((60, 120), np.float32), masks[::-1]) == ["CuAl", "Cu"]
     assert lifted(frame, np.ones((60, 120), np.float32), []) == []
-
-
-def test_the_second_opinion_keeps_the_classes_and_lowers_the_score_where_it_disagrees():
-    """The same stand-ins: as a second opinion the close look leaves both pieces Cu, and
-    scores each the lower of the network's 0.9 and its own probability of Cu, which is
-    under a half for the spotted piece it would call CuAl."""
-    frame, masks, network, close_look = _SpotterScene()
-    detections = SecondOpinionPredictor(network, close_look).Predict(frame)
-    assert [d.piece_class for d in detections] == ["Cu", "Cu"]
-    probabilities = MaskProbabilities(network, close_look, frame, None,
-                                      [(m, BoundingBox(m)) for m in masks])
-    assert probabilities[0, 0] > 0.5 > probabilities[1, 0]
-    assert [d.score for d in detections] == pytest.approx(
-        [min(0.9, probabilities[0, 0]), probabilities[1, 0]])
-    assert [d.mask.sum() for d in detections] == [m.sum() for m in masks]
-
-
-def test_a_second_opinion_is_one_named_file_and_not_beside_a_close_look():
-    with pytest.raises(UserInputError, match="second_opinion: /no/such/look.pt is not a file"):
-        LoadScenario(name_or_file="default",
-                     overrides="{perception: {second_opinion: /no/such/look.pt}}")
-    with pytest.raises(UserInputError, match="name one"):
-        LoadScenario(name_or_file="default", overrides=(
-            "{perception: {detector: maskrcnn, close_look: shipped, second_opinion: shipped}}"))
-    with pytest.raises(UserInputError, match="name one"):
-        WithSecondLooks(MaskRcnnPredictor.Load(ShippedCheckpoint()), ShippedCheckpoint(),
-                        close_look="shipped", second_opinion="shipped")
-    checked = WithSecondLooks(MaskRcnnPredictor.Load(ShippedCheckpoint()), ShippedCheckpoint(),
-                              second_opinion="shipped", aluminium_check="shipped")
-    assert checked.predictor.name.endswith("+second-opinion")

@@ -179,53 +179,18 @@ def _CheckClasses(predictor: MaskRcnnPredictor, close_look: CloseLook) -> None:
                            f"network {predictor.classes}")
 
 
-def MaskProbabilities(predictor: MaskRcnnPredictor, close_look: CloseLook, rgb: np.ndarray,
-                      depth: np.ndarray | None,
-                      pieces: Sequence[tuple[np.ndarray, tuple[int, int, int, int]]]
-                      ) -> np.ndarray:
-    """(N, classes) the close look's class probabilities of each (mask, box) of ``pieces``
-    in the frame (rgb, depth), with the crop and white balance of ``predictor``, the network
-    it was trained for (its classes, in its order)."""
-    if not pieces:
-        return np.zeros((0, len(predictor.classes)), np.float32)
-    layers = MakeFrameLayers(predictor, rgb, depth)
-    patches = np.stack([PiecePatch(layers, mask, box, close_look.config)
-                        for mask, box in pieces])
-    return ClassProbabilities(close_look.network, patches)
-
-
 def ClassifyMasks(predictor: MaskRcnnPredictor, close_look: CloseLook, rgb: np.ndarray,
                   depth: np.ndarray | None,
                   pieces: Sequence[tuple[np.ndarray, tuple[int, int, int, int]]]) -> list[str]:
-    """The close look's class of each (mask, box) of ``pieces`` (MaskProbabilities)."""
-    calls = MaskProbabilities(predictor, close_look, rgb, depth, pieces).argmax(axis=1)
+    """The close look's class of each (mask, box) of ``pieces`` in the frame (rgb, depth),
+    with the crop and white balance of ``predictor``, the network it was trained for."""
+    if not pieces:
+        return []
+    layers = MakeFrameLayers(predictor, rgb, depth)
+    patches = np.stack([PiecePatch(layers, mask, box, close_look.config)
+                        for mask, box in pieces])
+    calls = ClassProbabilities(close_look.network, patches).argmax(axis=1)
     return [predictor.classes[int(call)] for call in calls]
-
-
-class SecondOpinionPredictor:
-    """A Mask R-CNN predictor whose detections keep the network's classes, each scored the
-    lower of the network's score and the close look's probability of that class: both must
-    be sure for the detection to be. Where the two disagree the score is under a half.
-
-    A score is the policy's confidence in the class that names the bin
-    (``episode.push_grasp.prefer_class_score``); on the held-out pile set `cu-cual-piles-s7`
-    the close look disagreed with 6 of the network's 10 wrong calls and 3 of its 351 right
-    ones (README, Sec. VI-D, the second opinion)."""
-
-    def __init__(self, predictor: MaskRcnnPredictor, close_look: CloseLook):
-        _CheckClasses(predictor, close_look)
-        self.predictor, self.close_look = predictor, close_look
-        self.classes, self.uses_depth = predictor.classes, predictor.uses_depth
-        self.config = predictor.config
-        self.name = f"{predictor.name}+second-opinion"
-
-    def Predict(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> list[Detection]:
-        detections = self.predictor.Predict(rgb, depth)
-        probabilities = MaskProbabilities(self.predictor, self.close_look, rgb, depth,
-                                          [(d.mask, d.box) for d in detections])
-        index = {name: i for i, name in enumerate(self.classes)}
-        return [dataclasses.replace(d, score=min(d.score, float(p[index[d.piece_class]])))
-                for d, p in zip(detections, probabilities, strict=True)]
 
 
 class LiftedLook:
@@ -442,28 +407,20 @@ def TrainCloseLook(*, datasets: Sequence[pathlib.Path], checkpoint: pathlib.Path
 
 
 def WithSecondLooks(predictor: MaskRcnnPredictor, checkpoint: pathlib.Path, *,
-                    close_look: str = "", aluminium_check: str = "",
-                    second_opinion: str = ""):
-    """``predictor`` (the network of ``checkpoint``) with the close look (its classes) or
-    the second opinion (SecondOpinionPredictor: its scores), and then the aluminium check of
-    its Cu calls, each where named (a file, or ``shipped``; empty: none). All are checked to
-    belong to ``checkpoint``; UserInputError for both a close look and a second opinion."""
+                    close_look: str = "", aluminium_check: str = ""):
+    """``predictor`` (the network of ``checkpoint``) with the close look and then the
+    aluminium check of its Cu calls, each where named (a file, or ``shipped``; empty: none).
+    Both are checked to belong to ``checkpoint``."""
     from perception.maskrcnn.aluminium_check import (
         AluminiumCheckedPredictor,
         AluminiumCheckPath,
         LoadAluminiumCheck,
     )
 
-    if close_look and second_opinion:
-        raise UserInputError("a close look replaces the network's classes and a second "
-                             "opinion scores them: name one of the two")
     checked = predictor
     if close_look:
         checked = CloseLookPredictor(predictor, LoadCloseLook(CloseLookPath(close_look),
                                                               checkpoint))
-    if second_opinion:
-        checked = SecondOpinionPredictor(predictor, LoadCloseLook(
-            CloseLookPath(second_opinion), checkpoint))
     if aluminium_check:
         checked = AluminiumCheckedPredictor(checked, LoadAluminiumCheck(
             AluminiumCheckPath(aluminium_check), checkpoint))
