@@ -278,8 +278,10 @@ class PushGraspConfig:
     # the floor; a piece lying on another is closed on above the one under it, which pads
     # at the floor lift with it (a multi-pick, of mixed classes where the two differ). Under
     # a piece's thickness and over half of it, so that the pads close below its mid-plane.
-    # 0: always at the floor.
-    grasp_below_top: float = 0.0
+    # 0: always at the floor. 10 mm by default since 2026-12-24: over the ten Sec. VI-D piles
+    # 183 pieces sorted correctly and 9 in a wrong bin in 250 actions, against 171, 16 and
+    # 220 at the floor (13 mm: 170, 11, 230; README).
+    grasp_below_top: float = 0.010
 
 
 @dataclasses.dataclass

@@ -153,10 +153,11 @@ def test_alg2_closes_the_pads_below_the_seen_top_of_the_piece_not_at_the_floor()
         assert isinstance(grasp, GraspAction)
         return grasp
 
-    assert Grasp(cu).fingertip_height is None  # Off by default: at the floor.
+    assert Grasp(cu, grasp_below_top=0.0).fingertip_height is None  # Off: at the floor.
     # The camera looks nearly straight down: the top reads 20 mm to within a millimetre.
+    assert Grasp(cu).fingertip_height == pytest.approx(0.010, abs=1e-3)  # 10 mm, the default.
     assert Grasp(cu, grasp_below_top=0.007).fingertip_height == pytest.approx(0.013, abs=1e-3)
-    assert Grasp(cual, grasp_below_top=0.007).fingertip_height == 0.0  # Never under it.
+    assert Grasp(cual).fingertip_height == 0.0  # Never under the floor's clearance.
     heightmap = HeightmapFromObservation(observation, CLASSES, size=224, pixel_size=0.002)
     row, column = np.round(heightmap.WorldToPixels([cu])[0]).astype(int)
     assert TopClosedOver(heightmap, np.pi / 2, row, column, 0.08, 0) == pytest.approx(

@@ -11,7 +11,9 @@
    policy grasps if it has a grasp, else does nothing: a brush landing on a wall is knocked
    out of the pads, which would end the episode anyway.
 3. Otherwise grasp at (x, y, theta) (with ``fit_pregrasp_opening``, the default, the pads opened
-   only as wide as the piece between them needs) and carry the piece to the bin of the class of
+   only as wide as the piece between them needs; with ``grasp_below_top``, the default, closed
+   that far below the piece's seen top, not at the floor, so that a piece lying on another
+   is lifted without it) and carry the piece to the bin of the class of
    the masks the pads close over (the paper takes the mask under (x, y), but the network may aim
    at the floor beside a piece, whose nearest mask can be another piece's); where the closing
    region shows none, the class of the nearest heightmap cell that shows one.
