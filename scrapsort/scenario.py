@@ -257,10 +257,12 @@ class PushGraspConfig:
     # Of the grasps left, prefer the best whose open fingers land on free floor at the opening
     # the grasp descends with (the fitted one above, else motion.pregrasp_opening;
     # grasp_mask.BestGraspLandingOnFloor): no cell of any detection, the grasped piece's own
-    # ends included, under either finger. The single-piece rule checks the region between
-    # pads open by the pre-grasp opening; a finger of a wide opening lands up to 18 mm beyond
-    # it, on whatever lies there. A preference, taken last: with no such grasp, the best of
-    # the others (clear_finger_landing, the mask at the pre-grasp opening, refuses them).
+    # ends included, under either finger, but for cells standing 3 mm or more below the
+    # fingertips of a grasp closed above the floor (grasp_below_top), which they pass over.
+    # The single-piece rule checks the region between pads open by the pre-grasp opening; a
+    # finger of a wide opening lands up to 18 mm beyond it, on whatever lies there. A
+    # preference, taken last: with no such grasp, the best of the others (clear_finger_landing,
+    # the mask at the pre-grasp opening, refuses them).
     # Off by default: with walls_at_fitted_opening, over the ten Sec. VI-D piles, collisions
     # went 13 -> 2 but misses 7 -> 18, and 178 pieces were sorted in 229 actions against 188
     # in 234 (README).

@@ -386,6 +386,34 @@ def test_alg2_prefers_fingers_that_land_on_free_floor_at_the_fitted_opening():
     assert isinstance(grasp, GraspAction) and grasp.theta == np.pi / 2
 
 
+def test_fingers_of_a_grasp_closed_above_the_floor_pass_over_lower_pieces():
+    # The scene of the test above, the Cu piece now standing 25 mm (lying on another), the
+    # neighbour beyond its end 5 mm. Closed 10 mm below the Cu piece's top, the fingertips
+    # stop 15 mm above the floor and pass over the neighbour, so the landing preference keeps
+    # the network's grasp along the piece; closed at the floor, a finger lands on it.
+    center = RectangleCenter(*CU_PIECE[:4])
+    beyond_end = (351, 236, 358, 243, "Cu")
+    observation = SceneObservation([CU_PIECE, beyond_end])
+    depth = observation.depth_image.copy()
+    depth[observation.detections[0].mask] = FLOOR_DEPTH - 0.025
+    observation = dataclasses.replace(observation, depth_image=depth)
+    network = SecondRotation(0.95, center, theta=0.0, second_theta=np.pi / 2)
+    rng = np.random.default_rng(0)
+
+    along = _PolicyGrasp(network, observation, rng, prefer_fitted_landing=True)
+    assert along.theta == 0.0 and along.fingertip_height == pytest.approx(0.015, abs=1e-3)
+    at_floor = _PolicyGrasp(network, observation, rng, prefer_fitted_landing=True,
+                            grasp_below_top=0.0)
+    assert at_floor.theta == np.pi / 2
+    heightmap = HeightmapFromObservation(observation, CLASSES, size=224, pixel_size=0.002)
+    row, column = np.round(heightmap.WorldToPixels([center])[0]).astype(int)
+    opening = FittedOpening(heightmap, 0.0, row, column, 0.08, clearance=0.012)
+    assert FingersLandOnFloor(heightmap, 0.0, row, column, opening, fingertip_height=0.015)
+    # 3 mm over the neighbour's 5 mm is not enough to pass it (FINGER_PASS_CLEARANCE).
+    assert not FingersLandOnFloor(heightmap, 0.0, row, column, opening, fingertip_height=0.007)
+    assert not FingersLandOnFloor(heightmap, 0.0, row, column, opening)
+
+
 def test_alg2_closes_across_a_piece_by_a_wall_at_the_fitted_opening():
     # A 40 x 8 mm Cu piece along y, its middle 47 mm from the +x wall's inner face
     # (x = 0.675). Closing across it (along x), fingers 80 mm open reach 58 mm from the middle:

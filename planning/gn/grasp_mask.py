@@ -74,6 +74,10 @@ FINGER_LANDING_MARGIN = 0.002
 # fingers land on free floor at the grasp's own opening (a search, not a mask: each grasp has
 # an opening of its own).
 LANDING_CANDIDATES = 4096
+# A finger passes over a piece's cell when the cell stands at least this far below the
+# fingertips' height at the bottom of the descent, m (the depth image's heights are good to
+# about a millimetre, the arm's descent to a few).
+FINGER_PASS_CLEARANCE = 0.003
 
 
 def _CellCenters(heightmap: Heightmap) -> tuple[np.ndarray, np.ndarray]:
@@ -358,23 +362,31 @@ def FittedOpening(heightmap: Heightmap, theta: float, row: int, column: int, ope
 
 
 def FingersLandOnFloor(heightmap: Heightmap, theta: float, row: int, column: int,
-                       opening: float) -> bool:
+                       opening: float, fingertip_height: float = 0.0) -> bool:
     """Whether the fingers of a grasp at cell (row, column) across ``theta``, open by
     ``opening``, land where no cell of any detection lies under them (FingerFootprintKernel):
-    FingerLandingMask at one grasp, at an opening of its own."""
+    FingerLandingMask at one grasp, at an opening of its own. With the fingertips stopping
+    ``fingertip_height`` above the floor (a grasp closed above it), a cell that stands
+    FINGER_PASS_CLEARANCE or more below them is passed over, not landed on."""
     (r0, r1, c0, c1), footprint = _KernelAt(
         heightmap, FingerFootprintKernel(theta, opening, heightmap.pixel_size) > 0, row, column)
-    return not (footprint & (heightmap.instances[r0:r1, c0:c1] >= 0)).any()
+    under = footprint & (heightmap.instances[r0:r1, c0:c1] >= 0)
+    if fingertip_height > 0.0:
+        under &= heightmap.heights[r0:r1, c0:c1] > fingertip_height - FINGER_PASS_CLEARANCE
+    return not under.any()
 
 
 def BestGraspLandingOnFloor(prediction: GraspPrediction, allowed: np.ndarray,
                             heightmap: Heightmap, config: GraspNetworkConfig,
                             opening_at: Callable[[float, int, int], float],
+                            fingertip_at: Callable[[float, int, int], float] | None = None,
                             candidates: int = LANDING_CANDIDATES) -> GraspPrediction | None:
     """The prediction's best allowed grasp whose fingers, open by ``opening_at(theta, row,
-    column)`` (the opening the grasp will descend with), land on free floor
-    (FingersLandOnFloor), searched over the ``candidates`` best allowed grasps; with none of
-    them, the best allowed grasp (BestAllowedGrasp): a preference, not a mask."""
+    column)`` (the opening the grasp will descend with) and stopping ``fingertip_at(theta,
+    row, column)`` above the floor (default: at it), land on free floor or pass over what
+    lies there (FingersLandOnFloor), searched over the ``candidates`` best allowed grasps;
+    with none of them, the best allowed grasp (BestAllowedGrasp): a preference, not a
+    mask."""
     scores = np.where(allowed, prediction.scores, -np.inf).ravel()
     count = min(candidates, int(np.count_nonzero(allowed)))
     if count == 0:
@@ -385,8 +397,10 @@ def BestGraspLandingOnFloor(prediction: GraspPrediction, allowed: np.ndarray,
     for index in best:
         rotation, row, column = np.unravel_index(int(index), allowed.shape)
         theta = float(angles[rotation])
-        if FingersLandOnFloor(heightmap, theta, int(row), int(column),
-                              opening_at(theta, int(row), int(column))):
+        row, column = int(row), int(column)
+        fingertip = 0.0 if fingertip_at is None else fingertip_at(theta, row, column)
+        if FingersLandOnFloor(heightmap, theta, row, column, opening_at(theta, row, column),
+                              fingertip):
             only = np.zeros_like(allowed)
             only[rotation, row, column] = True
             return BestAllowedGrasp(prediction, only, heightmap, config)

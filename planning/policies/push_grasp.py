@@ -125,12 +125,8 @@ class PushGraspPolicy:
                                    prediction.column)
         closed_over = InstanceClosedOver(heightmap, prediction.theta, prediction.row,
                                          prediction.column, self._motion.pregrasp_opening)
-        fingertip_height = None
-        if self._config.grasp_below_top > 0.0 and closed_over is not None:
-            top = TopClosedOver(heightmap, prediction.theta, prediction.row,
-                                prediction.column, self._motion.pregrasp_opening, closed_over)
-            fingertip_height = max(self._motion.fingertip_clearance,
-                                   top - self._config.grasp_below_top)
+        fingertip_height = self.FingertipHeight(heightmap, prediction.theta, prediction.row,
+                                                prediction.column)
         return GraspAction(x=prediction.x, y=prediction.y, theta=prediction.theta,
                            target_bin=target_bin, confidence=prediction.confidence,
                            opening=opening,
@@ -146,6 +142,27 @@ class PushGraspPolicy:
         return FittedOpening(heightmap, theta, row, column, self._motion.pregrasp_opening,
                              self._config.fitted_opening_clearance)
 
+    def FingertipHeight(self, heightmap: Heightmap, theta: float, row: int,
+                        column: int) -> float | None:
+        """How far above the floor the fingertips stop for a grasp at (row, column) across
+        ``theta``: ``grasp_below_top`` below the top of the piece the pads close over
+        (TopClosedOver), never under motion.fingertip_clearance; None (the motion's
+        clearance) with ``grasp_below_top`` off or no piece between the pads."""
+        if self._config.grasp_below_top <= 0.0:
+            return None
+        opening = self._motion.pregrasp_opening
+        instance = InstanceClosedOver(heightmap, theta, row, column, opening)
+        top = (None if instance is None
+               else TopClosedOver(heightmap, theta, row, column, opening, instance))
+        if top is None:
+            return None
+        return max(self._motion.fingertip_clearance, top - self._config.grasp_below_top)
+
+    def _FingertipOrClearance(self, heightmap: Heightmap, theta: float, row: int,
+                              column: int) -> float:
+        height = self.FingertipHeight(heightmap, theta, row, column)
+        return self._motion.fingertip_clearance if height is None else height
+
     def BestGrasp(self, prediction: GraspPrediction, heightmap: Heightmap,
                   observation: Observation) -> GraspPrediction | None:
         """The network's best grasp that clears the walls (with ``walls_at_fitted_opening``,
@@ -159,8 +176,8 @@ class PushGraspPolicy:
         ones whose piece lies on the axis within ``centred_grip_reach`` of the grasp's
         middle, if any; of those the ones whose pads close where the piece is at least
         ``minimum_grip_chord`` across, if any; and (``prefer_fitted_landing``) the best of
-        those whose fingers land on free floor at the opening the grasp descends with, if
-        any."""
+        those whose fingers land on free floor at the opening and the fingertips' height the
+        grasp descends with (passing over what stands lower), if any."""
         config = self._config
         angles = RotationAngles(self._network.config)
         allowed = ExclusionMask(heightmap, angles, observation.failed_grasps_on_scene,
@@ -210,8 +227,10 @@ class PushGraspPolicy:
             if wide.any():
                 allowed = wide  # A preference: a thin pinch still beats no grasp.
         if config.prefer_fitted_landing:
-            return BestGraspLandingOnFloor(prediction, allowed, heightmap, self._network.config,
-                                           functools.partial(self.Opening, heightmap))
+            return BestGraspLandingOnFloor(
+                prediction, allowed, heightmap, self._network.config,
+                functools.partial(self.Opening, heightmap),
+                functools.partial(self._FingertipOrClearance, heightmap))
         return BestAllowedGrasp(prediction, allowed, heightmap, self._network.config)
 
     def SamplePush(self, pieces: list[SeenPiece], observation: Observation,
