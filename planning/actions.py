@@ -150,7 +150,7 @@ class GripperClear:
     after_action: int  # Index of the action that left the pieces on the gripper.
     start_time: float
     end_time: float
-    target_bin: str  # The last grasp's bin.
+    target_bin: str  # The last grasp's bin, or "tray" (bin_check.BACK_TO_TRAY).
     pieces: list[str]  # On the gripper when the clear began.
     pieces_into_bins: dict[str, str]  # Piece name -> bin it ended in.
     still_held: list[str]  # Still on the gripper when the arm was home again.

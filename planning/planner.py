@@ -374,10 +374,11 @@ class Planner(LeafSystem):
             state = self._RecordClear(state, time, locations)
         held = tuple(piece.name for piece, location in zip(self._pieces, locations, strict=True)
                      if location == HELD)
-        target_bin = _LastGraspBin(state.records) if held else None
+        target_bin, grasp_xy = _ClearDestination(state.records) if held else (None, None)
         if (target_bin is not None and arrived and time < self._episode.max_sim_time
                 and state.clear_attempts < self._geometry.motion.clear_attempts):
-            plan = PlanClearGripper(time, state.X_WT_hold, target_bin, self._geometry)
+            plan = PlanClearGripper(time, state.X_WT_hold, target_bin, self._geometry,
+                                    tray_xy=grasp_xy if target_bin == BACK_TO_TRAY else None)
             return dataclasses.replace(
                 state, mode=Mode.CLEARING, mode_start_time=time, plan=plan,
                 clearing=(time, held, target_bin), clear_attempts=state.clear_attempts + 1)
@@ -551,15 +552,17 @@ def _SettleAfter(plan: MotionPlan, time: float) -> dict:
             "opening_hold": plan.OpeningAt(plan.end_time)}
 
 
-def _LastGraspBin(records: tuple[ActionRecord, ...]) -> str | None:
-    """The bin the latest grasp released over (its target, or the bin check's), where a piece
-    still on the gripper is taken."""
+def _ClearDestination(records: tuple[ActionRecord, ...]
+                      ) -> tuple[str | None, tuple[float, float] | None]:
+    """Where a piece still on the gripper is taken, and the latest grasp's (x, y): the bin
+    that grasp released over (its target, or the bin check's), or BACK_TO_TRAY when the check
+    sent its pieces back as a mixed pick, whose piece left on a pad belongs in no bin the
+    station can name; (None, None) without a grasp."""
     for record in reversed(records):
         if record.action_type == "grasp":
-            if record.checked_bin and record.checked_bin != BACK_TO_TRAY:
-                return record.checked_bin
-            return record.parameters["target_bin"]
-    return None
+            xy = (record.parameters["x"], record.parameters["y"])
+            return record.checked_bin or record.parameters["target_bin"], xy
+    return None, None
 
 
 def _ActionType(action: Action) -> str:

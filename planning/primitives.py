@@ -83,16 +83,23 @@ def PlanReturnToTray(start_time: float, X_WT_start: RigidTransform, opening: flo
     back over the tray at ``xy`` (where they were grasped), down to
     motion.return_release_height above its floor, release, home (phases "carry", "lower",
     "release", "return"), for a mixed multi-pick that no bin should take."""
-    motion = geometry.motion
     theta = ClosingAxisAngle(X_WT_start)
     builder = MotionBuilder(start_time, X_WT_start, opening)
+    _CarryAndLowerOverTray(builder, xy, theta, geometry)
+    _ReleaseAndReturn(builder, geometry)
+    return builder.Build()
+
+
+def _CarryAndLowerOverTray(builder: MotionBuilder, xy: tuple[float, float], theta: float,
+                           geometry: PrimitiveGeometry) -> None:
+    """At travel height to above the tray at ``xy`` ("carry"), then down to
+    motion.return_release_height above its floor ("lower"), the closing axis along theta."""
+    motion = geometry.motion
     builder.MoveTo(TopDownGripperPose(*xy, geometry.floor_height + motion.travel_height, theta),
                    motion.carry_duration, "carry")
     builder.MoveTo(TopDownGripperPose(*xy, geometry.floor_height
                                       + motion.return_release_height, theta),
                    motion.lower_duration, "lower")
-    _ReleaseAndReturn(builder, geometry)
-    return builder.Build()
 
 
 def _CarryAndRelease(builder: MotionBuilder, target_bin: str, theta: float,
@@ -124,15 +131,22 @@ def PlanReleaseRetry(start_time: float, X_WT_start: RigidTransform, reclose: boo
 
 
 def PlanClearGripper(start_time: float, X_WT_start: RigidTransform, target_bin: str,
-                     geometry: PrimitiveGeometry) -> MotionPlan:
-    """Between actions: takes a piece still on a pad back over ``target_bin``, shakes it off
-    there (re-closing the pads first) and returns home.
+                     geometry: PrimitiveGeometry,
+                     tray_xy: tuple[float, float] | None = None) -> MotionPlan:
+    """Between actions: takes a piece still on a pad back over ``target_bin`` (or, with
+    ``tray_xy``, over the tray there, down to motion.return_release_height above its floor),
+    shakes it off there (re-closing the pads first) and returns home.
 
-    Phases: "carry" (to above the bin), "lower", "release" (the shake-off), "return".
+    Phases: "carry" (to above the bin or the tray), "lower", "release" (the shake-off),
+    "return".
     """
     motion = geometry.motion
+    theta = ClosingAxisAngle(X_WT_start)
     builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
-    _CarryAndLower(builder, target_bin, ClosingAxisAngle(X_WT_start), geometry)
+    if tray_xy is None:
+        _CarryAndLower(builder, target_bin, theta, geometry)
+    else:
+        _CarryAndLowerOverTray(builder, tray_xy, theta, geometry)
     _ShakeOff(builder, True, geometry)
     builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
     return builder.Build()

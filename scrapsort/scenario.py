@@ -162,9 +162,10 @@ class MotionConfig:
     # ``shake_period`` s); from the second try on, it closes and reopens the pads first.
     release_retries: int = 2
     # A piece still on the gripper when the arm is home after an action (the retries did not
-    # free it, or nothing tried) is taken back over the bin of the last grasp and shaken off
-    # there, re-closing first, up to ``clear_attempts`` times before the next action (or the
-    # episode's end); otherwise it would ride along with the next action.
+    # free it, or nothing tried) is taken back over the bin of the last grasp (over the tray
+    # where the bin check sent that grasp's pieces back) and shaken off there, re-closing
+    # first, up to ``clear_attempts`` times before the next action (or the episode's end);
+    # otherwise it would ride along with the next action.
     clear_attempts: int = 1
     shake_amplitude: float = 0.02
     shake_cycles: int = 3

@@ -9,10 +9,16 @@ from pydrake.multibody.plant import ContactResults
 from pydrake.systems.analysis import Simulator
 
 from planning.actions import ActionRecord, GraspAction
+from planning.bin_check import BACK_TO_TRAY
 from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.motion import TopDownGripperPose
-from planning.planner import ARM_STUCK_ERROR, FailedGrasps, Mode, Planner
-from planning.primitives import FINGERTIP_BEYOND_TCP, PlanGrasp, PrimitiveGeometry
+from planning.planner import ARM_STUCK_ERROR, FailedGrasps, Mode, Planner, _ClearDestination
+from planning.primitives import (
+    FINGERTIP_BEYOND_TCP,
+    PlanClearGripper,
+    PlanGrasp,
+    PrimitiveGeometry,
+)
 from scrapsort.scenario import EpisodeConfig, MotionConfig
 
 # Body indices of the fixed poses: the world, the tcp's body, one piece, the brush, the two
@@ -93,6 +99,34 @@ def test_a_piece_left_on_the_gripper_is_taken_back_over_the_bin_once_before_the_
     (clear,) = later.clears
     assert (clear.after_action, clear.target_bin, clear.pieces) == (0, "Cu", ["scrap_001"])
     assert clear.still_held == ["scrap_001"] and clear.pieces_into_bins == {}
+
+
+def test_a_piece_left_on_the_gripper_after_a_mixed_pick_goes_back_to_the_tray_not_a_bin():
+    def Grasp(checked_bin):
+        return ActionRecord(index=0, start_time=0.0, end_time=1.0, action_type="grasp",
+                            parameters={"x": 0.42, "y": -0.03, "theta": 0.5,
+                                        "target_bin": "Cu"},
+                            confidence=1.0, outcome="returned_to_tray", failure_cause=None,
+                            peak_finger_contact_force=0.0, width_at_close=None,
+                            width_after_lift=None, pieces_moved=[], pieces_into_bins={},
+                            pieces_out_of_workspace=[], checked_bin=checked_bin)
+
+    # The bin the grasp released over: its target, or the one the check chose.
+    assert _ClearDestination((Grasp(None),)) == ("Cu", (0.42, -0.03))
+    assert _ClearDestination((Grasp("CuAl"),)) == ("CuAl", (0.42, -0.03))
+    # Sent back as a mixed pick: the piece still held is of a class no check named.
+    assert _ClearDestination((Grasp(BACK_TO_TRAY),)) == (BACK_TO_TRAY, (0.42, -0.03))
+    assert _ClearDestination(()) == (None, None)
+    geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
+                                 bin_centers={"Cu": BIN_CU}, motion=MotionConfig(),
+                                 gripper_speed=0.1, X_WBrushHome=RigidTransform())
+    plan = PlanClearGripper(0.0, X_WT_HOME, BACK_TO_TRAY, geometry, tray_xy=(0.42, -0.03))
+    lowered = plan.PoseAt(plan.phases["lower"][1]).translation()
+    np.testing.assert_allclose(lowered, [0.42, -0.03, 0.01 + MotionConfig().return_release_height],
+                               atol=1e-9)
+    assert plan.OpeningAt(plan.phases["release"][1]) == MotionConfig().pregrasp_opening
+    np.testing.assert_allclose(plan.PoseAt(plan.end_time).translation(),
+                               X_WT_HOME.translation(), atol=1e-9)
 
 
 def test_a_grasp_with_its_own_opening_narrows_the_pads_on_the_way_and_opens_them_fully_after():
