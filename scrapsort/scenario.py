@@ -266,7 +266,8 @@ class PushGraspConfig:
     # the mask at the pre-grasp opening, refuses them).
     # Off by default: with walls_at_fitted_opening, over the ten Sec. VI-D piles, collisions
     # went 13 -> 2 but misses 7 -> 18, and 178 pieces were sorted in 229 actions against 188
-    # in 234 (README).
+    # in 234 (README). With inner_grip_margin 0.002 and grasp_below_top (2026-12-24, tenth
+    # session): 228 actions, 178 sorted correctly, 11 in a wrong bin, against 250, 181, 7.
     prefer_fitted_landing: bool = False
     # With fit_pregrasp_opening: a grasp whose fingers, open by the pre-grasp opening, would
     # land on a tray wall is allowed when they clear it open by the grasp's fitted opening
