@@ -118,19 +118,41 @@ def _GraspStats(grasps: list[dict]) -> dict:
             "success_rate": _Rate(successes, len(grasps))}
 
 
-def ConfidenceAuc(grasps: list[dict]) -> float | None:
-    """How well the grasps' confidence (Alg. 2's r_hat) ranks them: the chance that a grasp
-    that sorted its piece scored above one that did not, ties counting half (the area under
-    the ROC curve). 0.5 is no better than chance, 1 a perfect ranking, whatever the scores'
-    scale; the calibration table says whether the scale is right. None without both kinds."""
-    hits = [r["confidence"] for r in grasps if r["outcome"] == SORTED]
-    misses = sorted(r["confidence"] for r in grasps if r["outcome"] != SORTED)
+def RankingAuc(grasps: list[dict], value) -> float | None:
+    """How well ``value(record)`` ranks the grasps: the chance that a grasp that sorted its
+    piece has a higher value than one that did not, ties counting half (the area under the
+    ROC curve). 0.5 is no better than chance, 1 a perfect ranking, whatever the values'
+    scale. Grasps whose value is None are left out; None without both kinds."""
+    scored = [(value(r), r["outcome"] == SORTED) for r in grasps]
+    hits = [v for v, sorted_ in scored if v is not None and sorted_]
+    misses = sorted(v for v, sorted_ in scored if v is not None and not sorted_)
     if not hits or not misses:
         return None
-    # Misses below a hit's score, plus those tied with it: twice the pairs it wins.
-    doubled = sum(bisect.bisect_left(misses, score) + bisect.bisect_right(misses, score)
-                  for score in hits)
+    # Misses below a hit's value, plus those tied with it: twice the pairs it wins.
+    doubled = sum(bisect.bisect_left(misses, v) + bisect.bisect_right(misses, v)
+                  for v in hits)
     return doubled / (2 * len(hits) * len(misses))
+
+
+def ConfidenceAuc(grasps: list[dict]) -> float | None:
+    """How well the grasps' confidence (Alg. 2's r_hat) ranks them (RankingAuc); the
+    calibration table says whether the scale is right."""
+    return RankingAuc(grasps, lambda r: r["confidence"])
+
+
+def _Negated(value: float | None) -> float | None:
+    return None if value is None else -value
+
+
+# What else a grasp record knows before the grasp, each as a value that should rank the
+# grasps that sort their piece higher: the detector's score of the piece's class, and the
+# pads' opening for the descent, narrower first (a narrow one lands the fingers by the piece,
+# the full pre-grasp opening is left for a piece that reaches the pads' ends).
+GRASP_RANKINGS = {
+    "confidence": lambda r: r["confidence"],
+    "class_score": lambda r: r["parameters"].get("class_score"),
+    "narrow_opening": lambda r: _Negated(r["parameters"].get("opening")),
+}
 
 
 def _BinCheckStats(grasps: list[dict]) -> dict[str, int]:
@@ -275,6 +297,8 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         "grasp_failure_causes_by_class_score": CausesBy(_ClassScoreBin),
         "confidence_calibration": calibration,
         "confidence_auc": ConfidenceAuc(grasps),
+        "ranking_auc": {name: RankingAuc(grasps, value)
+                        for name, value in GRASP_RANKINGS.items()},
         "peak_finger_forces": [r["peak_finger_contact_force"] for r in grasps],
         "actions_per_episode": {str(e.seed): len(e.records) for e in finished},
         "episodes": [

@@ -189,7 +189,8 @@ def _AnalyzeCommand(arguments: argparse.Namespace) -> int:
     path = WriteReport(analyses, labels, directories, out)
     print(json.dumps({label: {k: a[k] for k in ("episodes_done", "pieces", "actions",
                                                 "actions_per_piece", "grasp_success_rate",
-                                                "confidence_auc", "purity_per_bin",
+                                                "confidence_auc", "ranking_auc",
+                                                "purity_per_bin",
                                                 "failure_causes")}
                       for label, a in zip(labels, analyses, strict=True)}, indent=2))
     print(f"report: {path}", file=sys.stderr)

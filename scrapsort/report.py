@@ -117,6 +117,10 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
                        for r, m in ((a["lifted"]["returned_to_tray"],
                                      a["lifted"]["multi_picks_into_bins"])
                                     for a in analyses)) + "</tr>")
+    rows += ("<tr><th>AUC of the detector's class score / of a narrower opening (the "
+             "records' values before each grasp; 0.5 is chance)</th>" + "".join(
+                 f"<td>{_Number(r['class_score'])} / {_Number(r['narrow_opening'])}</td>"
+                 for r in (a["ranking_auc"] for a in analyses)) + "</tr>")
     purity_classes = sorted({c for a in analyses for c in a["purity_per_bin"]})
     rows += "".join(
         f"<tr><th>purity of bin {e(c)}</th>"

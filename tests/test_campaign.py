@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from scrapsort.analysis import Analyze
+from scrapsort.analysis import GRASP_RANKINGS, Analyze, RankingAuc
 from scrapsort.campaign import EpisodeTask, RunCampaign, RunEpisodeTask, _RunOnPool
 from scrapsort.cli import main
 from scrapsort.report import PLOTS, WriteReport
@@ -159,6 +159,11 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     # Sorted at 0.9, 0.7, 0.9 against not at 0.3, 0.9: of the six pairs, three ranked right,
     # two ties (0.9 against 0.9) and one wrong (0.7 below 0.9).
     assert a["confidence_auc"] == pytest.approx(4 / 6)
+    assert a["ranking_auc"]["confidence"] == a["confidence_auc"]
+    # Class scores on two grasps only: 0.97 sorted above 0.62 in the wrong bin. No record
+    # has an opening.
+    assert a["ranking_auc"]["class_score"] == 1.0
+    assert a["ranking_auc"]["narrow_opening"] is None
     assert a["actions_per_episode"] == {"0": 3, "1": 3}
     # Two clears of one piece (seed 0's summary has none): the second put it in its bin.
     assert a["gripper_clears"] == {"clears": 2, "pieces": 2, "pieces_into_bins": 1,
@@ -254,3 +259,19 @@ def test_ray_campaign_on_local_ray(tmp_path):
                           out=tmp_path / "ray", overrides=TINY, record_replay=False,
                           ray_address="local", progress=False)
     assert [r.status for r in results] == ["done", "done"]
+
+
+def test_ranking_auc_ranks_grasps_by_a_record_value_and_leaves_out_those_without_it():
+    def Grasp(outcome, opening):
+        parameters = {"target_bin": "Cu"} if opening is None else {"target_bin": "Cu",
+                                                                     "opening": opening}
+        return {"outcome": outcome, "parameters": parameters, "confidence": 0.9}
+
+    grasps = [Grasp("sorted_correctly", 0.04), Grasp("collision", 0.08),
+              Grasp("sorted_correctly", 0.06), Grasp("sorted_correctly", 0.08),
+              Grasp("missed", None)]
+    # Narrower first: 40 and 60 mm beat the failed 80 mm, the sorted 80 mm ties it; the
+    # grasp without an opening is not counted.
+    assert RankingAuc(grasps, GRASP_RANKINGS["narrow_opening"]) == pytest.approx(5 / 6)
+    assert RankingAuc(grasps, GRASP_RANKINGS["confidence"]) == pytest.approx(0.5)  # All 0.9.
+    assert RankingAuc(grasps[:1], GRASP_RANKINGS["narrow_opening"]) is None
