@@ -144,6 +144,9 @@ def PlanClearGripper(start_time: float, X_WT_start: RigidTransform, target_bin: 
     theta = ClosingAxisAngle(X_WT_start)
     builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
     if tray_xy is None:
+        if target_bin not in geometry.bin_centers:
+            raise ValueError(f"no bin {target_bin!r} to clear the gripper over (a clear over "
+                             "the tray takes tray_xy)")
         _CarryAndLower(builder, target_bin, theta, geometry)
     else:
         _CarryAndLowerOverTray(builder, tray_xy, theta, geometry)
