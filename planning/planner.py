@@ -377,8 +377,9 @@ class Planner(LeafSystem):
         target_bin, grasp_xy = _ClearDestination(state.records) if held else (None, None)
         if (target_bin is not None and arrived and time < self._episode.max_sim_time
                 and state.clear_attempts < self._geometry.motion.clear_attempts):
-            plan = PlanClearGripper(time, state.X_WT_hold, target_bin, self._geometry,
-                                    tray_xy=grasp_xy if target_bin == BACK_TO_TRAY else None)
+            plan = PlanClearGripper(time, state.X_WT_hold,
+                                    grasp_xy if target_bin == BACK_TO_TRAY else target_bin,
+                                    self._geometry)
             return dataclasses.replace(
                 state, mode=Mode.CLEARING, mode_start_time=time, plan=plan,
                 clearing=(time, held, target_bin), clear_attempts=state.clear_attempts + 1)

@@ -130,12 +130,11 @@ def PlanReleaseRetry(start_time: float, X_WT_start: RigidTransform, reclose: boo
     return builder.Build()
 
 
-def PlanClearGripper(start_time: float, X_WT_start: RigidTransform, target_bin: str,
-                     geometry: PrimitiveGeometry,
-                     tray_xy: tuple[float, float] | None = None) -> MotionPlan:
-    """Between actions: takes a piece still on a pad back over ``target_bin`` (or, with
-    ``tray_xy``, over the tray there, down to motion.return_release_height above its floor),
-    shakes it off there (re-closing the pads first) and returns home.
+def PlanClearGripper(start_time: float, X_WT_start: RigidTransform,
+                     over: str | tuple[float, float], geometry: PrimitiveGeometry) -> MotionPlan:
+    """Between actions: takes a piece still on a pad back over the bin named ``over`` (or,
+    given an (x, y), over the tray there, down to motion.return_release_height above its
+    floor), shakes it off there (re-closing the pads first) and returns home.
 
     Phases: "carry" (to above the bin or the tray), "lower", "release" (the shake-off),
     "return".
@@ -143,13 +142,10 @@ def PlanClearGripper(start_time: float, X_WT_start: RigidTransform, target_bin: 
     motion = geometry.motion
     theta = ClosingAxisAngle(X_WT_start)
     builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
-    if tray_xy is None:
-        if target_bin not in geometry.bin_centers:
-            raise ValueError(f"no bin {target_bin!r} to clear the gripper over (a clear over "
-                             "the tray takes tray_xy)")
-        _CarryAndLower(builder, target_bin, theta, geometry)
+    if isinstance(over, str):
+        _CarryAndLower(builder, over, theta, geometry)
     else:
-        _CarryAndLowerOverTray(builder, tray_xy, theta, geometry)
+        _CarryAndLowerOverTray(builder, over, theta, geometry)
     _ShakeOff(builder, True, geometry)
     builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
     return builder.Build()

@@ -134,12 +134,6 @@ def RankingAuc(grasps: list[dict], value) -> float | None:
     return doubled / (2 * len(hits) * len(misses))
 
 
-def ConfidenceAuc(grasps: list[dict]) -> float | None:
-    """How well the grasps' confidence (Alg. 2's r_hat) ranks them (RankingAuc); the
-    calibration table says whether the scale is right."""
-    return RankingAuc(grasps, lambda r: r["confidence"])
-
-
 def _Negated(value: float | None) -> float | None:
     return None if value is None else -value
 
@@ -153,6 +147,12 @@ GRASP_RANKINGS = {
     "class_score": lambda r: r["parameters"].get("class_score"),
     "narrow_opening": lambda r: _Negated(r["parameters"].get("opening")),
 }
+
+
+def ConfidenceAuc(grasps: list[dict]) -> float | None:
+    """How well the grasps' confidence (Alg. 2's r_hat) ranks them (RankingAuc); the
+    calibration table says whether the scale is right."""
+    return RankingAuc(grasps, GRASP_RANKINGS["confidence"])
 
 
 def _BinCheckStats(grasps: list[dict]) -> dict[str, int]:

@@ -120,15 +120,13 @@ def test_a_piece_left_on_the_gripper_after_a_mixed_pick_goes_back_to_the_tray_no
     geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
                                  bin_centers={"Cu": BIN_CU}, motion=MotionConfig(),
                                  gripper_speed=0.1, X_WBrushHome=RigidTransform())
-    plan = PlanClearGripper(0.0, X_WT_HOME, BACK_TO_TRAY, geometry, tray_xy=(0.42, -0.03))
+    plan = PlanClearGripper(0.0, X_WT_HOME, (0.42, -0.03), geometry)
     lowered = plan.PoseAt(plan.phases["lower"][1]).translation()
     np.testing.assert_allclose(lowered, [0.42, -0.03, 0.01 + MotionConfig().return_release_height],
                                atol=1e-9)
     assert plan.OpeningAt(plan.phases["release"][1]) == MotionConfig().pregrasp_opening
     np.testing.assert_allclose(plan.PoseAt(plan.end_time).translation(),
                                X_WT_HOME.translation(), atol=1e-9)
-    with pytest.raises(ValueError, match="takes tray_xy"):
-        PlanClearGripper(0.0, X_WT_HOME, BACK_TO_TRAY, geometry)
 
 
 def test_a_grasp_with_its_own_opening_narrows_the_pads_on_the_way_and_opens_them_fully_after():

@@ -398,9 +398,12 @@ def BestGraspLandingOnFloor(prediction: GraspPrediction, allowed: np.ndarray,
         rotation, row, column = np.unravel_index(int(index), allowed.shape)
         theta = float(angles[rotation])
         row, column = int(row), int(column)
-        fingertip = 0.0 if fingertip_at is None else fingertip_at(theta, row, column)
-        if FingersLandOnFloor(heightmap, theta, row, column, opening_at(theta, row, column),
-                              fingertip):
+        opening = opening_at(theta, row, column)
+        # Fingers clear of every piece clear them at any height: the fingertips' height
+        # (a search of its own) is needed only where a finger is over a piece.
+        if FingersLandOnFloor(heightmap, theta, row, column, opening) or (
+                fingertip_at is not None and FingersLandOnFloor(
+                    heightmap, theta, row, column, opening, fingertip_at(theta, row, column))):
             only = np.zeros_like(allowed)
             only[rotation, row, column] = True
             return BestAllowedGrasp(prediction, only, heightmap, config)
