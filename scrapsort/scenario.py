@@ -241,6 +241,12 @@ class PushGraspConfig:
     # middle, where one pad pushes it along the floor to the other. Where no grasp left is
     # centred so, the policy takes the best of the others.
     centred_grip_reach: float = 0.010
+    # Of the grasps left, prefer those whose closing axis passes within this distance of the
+    # centroid of the piece's top-down silhouette, across the axis, m
+    # (grasp_mask.BalancedGripMask); 0 prefers none. A piece held by one end turns about the
+    # line between the pads under its weight and the carry's acceleration, and slides out
+    # sideways. Where no grasp left is balanced so, the policy takes the best of the others.
+    balanced_grip_reach: float = 0.0
     # Of the grasps left, prefer those whose middle lies on a piece at least this far inside
     # its top-down silhouette's edge, m (grasp_mask.InnerGripMask); 0 prefers none. A grasp
     # centred by the rule above may still have its closing axis graze the piece's edge, where

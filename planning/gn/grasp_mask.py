@@ -34,6 +34,10 @@ allowed:
 - InnerGripMask: the grasp's middle lies on a piece, at least a margin inside its
   silhouette's edge, so that the closing axis crosses the piece instead of grazing its edge,
   where the pads' ends meet it and it turns out from between them.
+- BalancedGripMask: the closing axis passes near the centroid of the piece's top-down
+  silhouette (its centre of mass, for a piece of even thickness), across the axis, so that
+  the pads hold it about its weight instead of by one end, which gravity and the carry turn
+  about the pads until it slides out sideways.
 
 BestGraspLandingOnFloor is FingerLandingMask as a preference at each grasp's own opening: the
 best allowed grasp whose fingers, open as the grasp will descend, land on free floor.
@@ -191,6 +195,9 @@ class ClosedOver:
     # Whether one of those has a cell in the central strip within the centre reach of the
     # grasp's middle along the axis; None where no reach was asked for.
     centred: np.ndarray | None
+    # Whether one of those has its silhouette's centroid within the balance reach of the
+    # closing axis, across it; None where no reach was asked for.
+    balanced: np.ndarray | None = None
 
     @property
     def single_piece(self) -> np.ndarray:
@@ -199,10 +206,12 @@ class ClosedOver:
 
 
 def PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray, opening: float,
-                     centre_reach: float | None = None) -> ClosedOver:
+                     centre_reach: float | None = None,
+                     balance_reach: float | None = None) -> ClosedOver:
     """What pads open by ``opening`` across angles[k] close over at each cell (ClosedOver),
-    with ``centred`` filled in when ``centre_reach`` is given. One pass over the detections
-    serves every mask below that counts pieces between the pads."""
+    with ``centred`` filled in when ``centre_reach`` is given and ``balanced`` when
+    ``balance_reach`` is. One pass over the detections serves every mask below that counts
+    pieces between the pads."""
     size = heightmap.size
     kernels = [ClosingRegionKernel(float(theta), opening, heightmap.pixel_size)
                for theta in angles]
@@ -218,6 +227,9 @@ def PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray, opening: float,
         centre_kernels = [ClosingRegionKernel(float(theta), min(2.0 * centre_reach, opening),
                                               heightmap.pixel_size, CENTRAL_HALF_WIDTH)
                           for theta in angles]
+    balanced = None
+    if balance_reach is not None:
+        balanced = np.zeros((len(angles), size, size), bool)
     for index in np.unique(heightmap.instances):
         if index < 0:
             continue
@@ -241,7 +253,22 @@ def PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray, opening: float,
                 near = cv2.filter2D(piece, -1, centre_kernels[rotation],
                                     borderType=cv2.BORDER_CONSTANT)
                 centred[rotation, r0:r1, c0:c1] |= counted & (near >= 0.5)
-    return ClosedOver(counts=counts, central=central, chord=chord, centred=centred)
+            if balanced is not None:
+                balanced[rotation, r0:r1, c0:c1] |= counted & (
+                    _CentroidAcrossAxis(rows, columns, r0, r1, c0, c1, float(angles[rotation]))
+                    * heightmap.pixel_size <= balance_reach)
+    return ClosedOver(counts=counts, central=central, chord=chord, centred=centred,
+                      balanced=balanced)
+
+
+def _CentroidAcrossAxis(rows: np.ndarray, columns: np.ndarray, r0: int, r1: int, c0: int,
+                        c1: int, theta: float) -> np.ndarray:
+    """(r1 - r0, c1 - c0): for the grasps at cells [r0:r1, c0:c1] across ``theta``, how
+    far, in cells, the centroid of the piece's cells (``rows``, ``columns``) lies from the
+    closing axis, across it (as _KernelAxes measures across)."""
+    d_row = rows.mean() - np.arange(r0, r1)[:, None]
+    d_column = columns.mean() - np.arange(c0, c1)[None, :]
+    return np.abs(-d_column * np.sin(theta) + d_row * np.cos(theta))
 
 
 def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
@@ -286,6 +313,18 @@ def CentredGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
     middle; there one pad meets it long before the other and pushes it along the floor, and
     a bent piece turns out from between them."""
     return PiecesClosedOver(heightmap, angles, opening, reach).centred
+
+
+def BalancedGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
+                     reach: float) -> np.ndarray:
+    """(R, S, S) bool: a piece the pads close over (as SinglePieceMask counts them) has the
+    centroid of its top-down silhouette within ``reach`` of the closing axis, across it. The
+    pads hold a piece about the line between them; one whose centre of mass lies off that
+    line is turned about it by its weight and by the carry's acceleration, held only by the
+    pads' friction against turning, and turned far enough it slides out sideways. (A drop in
+    transit traced on a Sec. VI-D pile, 2026-12-24: the centre of mass 12 mm off the axis
+    when the pads began to close, pushed out to 26 mm by the time they held it.)"""
+    return PiecesClosedOver(heightmap, angles, opening, balance_reach=reach).balanced
 
 
 def InnerGripMask(heightmap: Heightmap, angles: np.ndarray, margin: float) -> np.ndarray:

@@ -27,8 +27,9 @@ prefers (``prefer_class_score``, 0.95 by default) those over pieces the detector
 the class of, then (``inner_grip_margin``, off by default) those whose middle lies inside a
 piece, then
 (``centred_grip_reach``) those whose piece lies on the closing axis near the middle, then
-(``minimum_grip_chord``) those where the piece is wide enough across the pads' middles not to
-be a thin pinch, which the pads hold weakly.
+(``balanced_grip_reach``, off by default) those whose closing axis passes near the piece's
+centroid, then (``minimum_grip_chord``) those where the piece is wide enough across the
+pads' middles not to be a thin pinch, which the pads hold weakly.
 """
 
 import functools
@@ -174,7 +175,8 @@ class PushGraspPolicy:
         any; of those
         the ones whose middle lies ``inner_grip_margin`` inside a piece, if any; of those the
         ones whose piece lies on the axis within ``centred_grip_reach`` of the grasp's
-        middle, if any; of those the ones whose pads close where the piece is at least
+        middle, if any; of those the ones whose axis passes within ``balanced_grip_reach`` of
+        the piece's centroid, if any; of those the ones whose pads close where the piece is at least
         ``minimum_grip_chord`` across, if any; and (``prefer_fitted_landing``) the best of
         those whose fingers land on free floor at the opening and the fingertips' height the
         grasp descends with (passing over what stands lower), if any."""
@@ -185,9 +187,10 @@ class PushGraspPolicy:
                                 config.failed_grasp_exclusion_angle)
         closed = None
         if config.single_piece_grasps or config.centred_grip_reach > 0.0 \
-                or config.minimum_grip_chord > 0.0:
+                or config.minimum_grip_chord > 0.0 or config.balanced_grip_reach > 0.0:
             closed = PiecesClosedOver(heightmap, angles, self._motion.pregrasp_opening,
-                                      config.centred_grip_reach or None)
+                                      config.centred_grip_reach or None,
+                                      config.balanced_grip_reach or None)
         if config.single_piece_grasps:
             allowed &= closed.single_piece
         if config.clear_finger_landing:
@@ -222,6 +225,10 @@ class PushGraspPolicy:
             centred = allowed & closed.centred
             if centred.any():
                 allowed = centred  # A preference: an off-centre grasp still beats none.
+        if config.balanced_grip_reach > 0.0:
+            balanced = allowed & closed.balanced
+            if balanced.any():
+                allowed = balanced  # A preference: a grasp by one end still beats none.
         if config.minimum_grip_chord > 0.0:
             wide = allowed & (closed.chord >= config.minimum_grip_chord)
             if wide.any():
