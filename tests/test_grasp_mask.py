@@ -19,6 +19,7 @@ from gn_scenes import (
 from planning.actions import GraspAction, PushAction
 from planning.gn.config import CONFIGS
 from planning.gn.grasp_mask import (
+    BalancedGripMask,
     CentredGripMask,
     ClosingRegionKernel,
     ExclusionMask,
@@ -350,6 +351,50 @@ def test_centred_grip_mask_wants_the_piece_near_the_grasps_middle_along_the_axis
     # Within a few cells: the best, then the centred one (30 mm apart).
     assert np.linalg.norm(Grasp(0.0) - (center + [0.0, 0.03])) < 0.005
     assert np.linalg.norm(Grasp(0.012) - center) < 0.005
+
+
+def test_balanced_grip_mask_wants_the_closing_axis_near_the_pieces_centroid():
+    # The Cu piece, 40 mm along world x and 8 mm wide. Closed on across (along y) 14 mm from
+    # its middle, the grasp is single-piece and centred (the piece crosses the axis at the
+    # grasp's middle), but its centroid lies 14 mm across the axis: held by one end.
+    heightmap = HeightmapFromObservation(SceneObservation([CU_PIECE]), CLASSES, size=224,
+                                         pixel_size=0.002)
+    angles = np.array([0.0, np.pi / 2])
+    center = RectangleCenter(*CU_PIECE[:4])
+
+    def Cell(offset):
+        return tuple(np.round(heightmap.WorldToPixels([center + np.array(offset)])[0])
+                     .astype(int))
+
+    balanced = BalancedGripMask(heightmap, angles, 0.08, 0.008)
+    centred = CentredGripMask(heightmap, angles, 0.08, 0.010)
+    assert balanced[1][Cell((0.0, 0.0))] and balanced[1][Cell((0.006, 0.0))]
+    assert centred[1][Cell((0.014, 0.0))] and not balanced[1][Cell((0.014, 0.0))]
+    assert BalancedGripMask(heightmap, angles, 0.08, 0.016)[1][Cell((0.014, 0.0))]
+    # Closed on along the piece, the axis runs through its centroid wherever along it.
+    assert balanced[0][Cell((0.014, 0.0))]
+    # Where no piece is between the pads nothing is balanced.
+    assert not balanced[:, Cell((0.0, 0.1))[0], Cell((0.0, 0.1))[1]].any()
+
+    class ByOneEndThenBalanced(StubNetwork):
+        """Best across the piece 14 mm from its middle (0.95), second at its middle (0.9)."""
+
+        def Predict(self, heightmap):
+            prediction = super().Predict(heightmap)
+            middle = np.round(heightmap.WorldToPixels([center])[0]).astype(int)
+            prediction.scores[prediction.rotation_index, middle[0], middle[1]] = 0.9
+            return prediction
+
+    def Grasp(reach):
+        policy = PushGraspPolicy(ByOneEndThenBalanced(0.95, center + np.array([0.014, 0.0]),
+                                                      theta=np.pi / 2),
+                                 PushGraspConfig(balanced_grip_reach=reach), MotionConfig())
+        grasp = policy(SceneObservation([CU_PIECE]), np.random.default_rng(0))
+        assert isinstance(grasp, GraspAction) and grasp.target_bin == "Cu"
+        return np.array([grasp.x, grasp.y])
+
+    assert np.linalg.norm(Grasp(0.0) - (center + [0.014, 0.0])) < 0.003
+    assert np.linalg.norm(Grasp(0.008) - center) < 0.003
 
 
 def test_inner_grip_mask_wants_the_grasps_middle_inside_the_piece_by_the_margin():

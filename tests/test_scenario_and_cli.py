@@ -48,6 +48,7 @@ def test_scenario_file_with_every_section(tmp_path):
         ("episode: {push_grasp: {recent_failure_radius: -0.01}}\n", "recent_failure_radius"),
         ("episode: {push_grasp: {prefer_class_score: 1.5}}\n", "prefer_class_score"),
         ("episode: {push_grasp: {grasp_below_top: -0.01}}\n", "grasp_below_top"),
+        ("episode: {push_grasp: {balanced_grip_reach: -0.01}}\n", "balanced_grip_reach"),
     ],
 )
 def test_bad_scenarios_raise_one_clear_error(tmp_path, text, fragment):
