@@ -322,8 +322,8 @@ def BalancedGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
     pads hold a piece about the line between them; one whose centre of mass lies off that
     line is turned about it by its weight and by the carry's acceleration, held only by the
     pads' friction against turning, and turned far enough it slides out sideways. (A drop in
-    transit traced on a Sec. VI-D pile, 2026-12-24: the centre of mass 12 mm off the axis
-    when the pads began to close, pushed out to 26 mm by the time they held it.)"""
+    transit traced on a Sec. VI-D pile, 2026-12-24: the centre of mass 14 mm off the axis
+    when the pads began to close, pushed out to 19 mm by the time they held it.)"""
     return PiecesClosedOver(heightmap, angles, opening, balance_reach=reach).balanced
 
 
