@@ -308,19 +308,48 @@ def test_wide_grip_mask_measures_the_piece_across_the_pads_middles():
     assert Theta(0.1) == np.pi / 2  # No grasp is that wide: the best of the others.
 
 
-def test_centred_grip_mask_wants_the_piece_near_the_grasps_middle_along_the_axis():
-    # The Cu piece, 40 mm along world x and 8 mm wide. Closing along y (across it) 30 mm to
-    # its side along the axis, the single-piece rule allows the grasp (the piece is on the
-    # axis, between the open pads) but one pad would push it 26 mm along the floor first.
+def _CuPieceScene():
+    """The heightmap of the Cu piece alone (40 mm along world x, 8 mm wide), its centre, and
+    the cell at an (x, y) offset from the centre."""
     heightmap = HeightmapFromObservation(SceneObservation([CU_PIECE]), CLASSES, size=224,
                                          pixel_size=0.002)
-    angles = np.array([0.0, np.pi / 2])
     center = RectangleCenter(*CU_PIECE[:4])
 
     def Cell(offset):
         return tuple(np.round(heightmap.WorldToPixels([center + np.array(offset)])[0])
                      .astype(int))
 
+    return heightmap, center, Cell
+
+
+class _BestThenCuPieceMiddle(StubNetwork):
+    """The stub's grasp best (its confidence), and second (0.9) at the Cu piece's middle at
+    the same rotation."""
+
+    def Predict(self, heightmap):
+        prediction = super().Predict(heightmap)
+        middle = np.round(heightmap.WorldToPixels([RectangleCenter(*CU_PIECE[:4])])[0])
+        row, column = middle.astype(int)
+        prediction.scores[prediction.rotation_index, row, column] = 0.9
+        return prediction
+
+
+def _GraspOverCuPiece(best_xy, config: PushGraspConfig) -> np.ndarray:
+    """(x, y) of the policy's grasp on the Cu piece alone, the network's best at ``best_xy``
+    closing along world y (0.95) and its second at the piece's middle (0.9)."""
+    policy = PushGraspPolicy(_BestThenCuPieceMiddle(0.95, best_xy, theta=np.pi / 2), config,
+                             MotionConfig())
+    grasp = policy(SceneObservation([CU_PIECE]), np.random.default_rng(0))
+    assert isinstance(grasp, GraspAction) and grasp.target_bin == "Cu"
+    return np.array([grasp.x, grasp.y])
+
+
+def test_centred_grip_mask_wants_the_piece_near_the_grasps_middle_along_the_axis():
+    # The Cu piece, 40 mm along world x and 8 mm wide. Closing along y (across it) 30 mm to
+    # its side along the axis, the single-piece rule allows the grasp (the piece is on the
+    # axis, between the open pads) but one pad would push it 26 mm along the floor first.
+    heightmap, center, Cell = _CuPieceScene()
+    angles = np.array([0.0, np.pi / 2])
     single = SinglePieceMask(heightmap, angles, 0.08)
     centred = CentredGripMask(heightmap, angles, 0.08, 0.012)
     assert single[1][Cell((0.0, 0.0))] and centred[1][Cell((0.0, 0.0))]
@@ -331,22 +360,9 @@ def test_centred_grip_mask_wants_the_piece_near_the_grasps_middle_along_the_axis
     # Where no piece is between the pads nothing is centred.
     assert not centred[:, Cell((0.0, 0.1))[0], Cell((0.0, 0.1))[1]].any()
 
-    class OffCentreThenCentred(StubNetwork):
-        """Best 30 mm to the piece's side along the axis (0.95), second on it (0.9)."""
-
-        def Predict(self, heightmap):
-            prediction = super().Predict(heightmap)
-            on_piece = np.round(heightmap.WorldToPixels([center])[0]).astype(int)
-            prediction.scores[prediction.rotation_index, on_piece[0], on_piece[1]] = 0.9
-            return prediction
-
-    def Grasp(reach):
-        policy = PushGraspPolicy(OffCentreThenCentred(0.95, center + np.array([0.0, 0.03]),
-                                                      theta=np.pi / 2),
-                                 PushGraspConfig(centred_grip_reach=reach), MotionConfig())
-        grasp = policy(SceneObservation([CU_PIECE]), np.random.default_rng(0))
-        assert isinstance(grasp, GraspAction) and grasp.target_bin == "Cu"
-        return np.array([grasp.x, grasp.y])
+    def Grasp(reach):  # Best 30 mm to the piece's side along the axis.
+        return _GraspOverCuPiece(center + np.array([0.0, 0.03]),
+                                 PushGraspConfig(centred_grip_reach=reach))
 
     # Within a few cells: the best, then the centred one (30 mm apart).
     assert np.linalg.norm(Grasp(0.0) - (center + [0.0, 0.03])) < 0.005
@@ -357,15 +373,8 @@ def test_balanced_grip_mask_wants_the_closing_axis_near_the_pieces_centroid():
     # The Cu piece, 40 mm along world x and 8 mm wide. Closed on across (along y) 14 mm from
     # its middle, the grasp is single-piece and centred (the piece crosses the axis at the
     # grasp's middle), but its centroid lies 14 mm across the axis: held by one end.
-    heightmap = HeightmapFromObservation(SceneObservation([CU_PIECE]), CLASSES, size=224,
-                                         pixel_size=0.002)
+    heightmap, center, Cell = _CuPieceScene()
     angles = np.array([0.0, np.pi / 2])
-    center = RectangleCenter(*CU_PIECE[:4])
-
-    def Cell(offset):
-        return tuple(np.round(heightmap.WorldToPixels([center + np.array(offset)])[0])
-                     .astype(int))
-
     balanced = BalancedGripMask(heightmap, angles, 0.08, 0.008)
     centred = CentredGripMask(heightmap, angles, 0.08, 0.010)
     assert balanced[1][Cell((0.0, 0.0))] and balanced[1][Cell((0.006, 0.0))]
@@ -376,22 +385,9 @@ def test_balanced_grip_mask_wants_the_closing_axis_near_the_pieces_centroid():
     # Where no piece is between the pads nothing is balanced.
     assert not balanced[:, Cell((0.0, 0.1))[0], Cell((0.0, 0.1))[1]].any()
 
-    class ByOneEndThenBalanced(StubNetwork):
-        """Best across the piece 14 mm from its middle (0.95), second at its middle (0.9)."""
-
-        def Predict(self, heightmap):
-            prediction = super().Predict(heightmap)
-            middle = np.round(heightmap.WorldToPixels([center])[0]).astype(int)
-            prediction.scores[prediction.rotation_index, middle[0], middle[1]] = 0.9
-            return prediction
-
-    def Grasp(reach):
-        policy = PushGraspPolicy(ByOneEndThenBalanced(0.95, center + np.array([0.014, 0.0]),
-                                                      theta=np.pi / 2),
-                                 PushGraspConfig(balanced_grip_reach=reach), MotionConfig())
-        grasp = policy(SceneObservation([CU_PIECE]), np.random.default_rng(0))
-        assert isinstance(grasp, GraspAction) and grasp.target_bin == "Cu"
-        return np.array([grasp.x, grasp.y])
+    def Grasp(reach):  # Best across the piece 14 mm from its middle.
+        return _GraspOverCuPiece(center + np.array([0.014, 0.0]),
+                                 PushGraspConfig(balanced_grip_reach=reach))
 
     assert np.linalg.norm(Grasp(0.0) - (center + [0.014, 0.0])) < 0.003
     assert np.linalg.norm(Grasp(0.008) - center) < 0.003
