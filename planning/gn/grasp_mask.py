@@ -197,7 +197,7 @@ class ClosedOver:
     centred: np.ndarray | None
     # Whether one of those has its silhouette's centroid within the balance reach of the
     # closing axis, across it; None where no reach was asked for.
-    balanced: np.ndarray | None = None
+    balanced: np.ndarray | None
 
     @property
     def single_piece(self) -> np.ndarray:
@@ -238,6 +238,10 @@ def PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray, opening: float,
         r0, r1 = max(rows.min() - half, 0), min(rows.max() + half + 1, size)
         c0, c1 = max(columns.min() - half, 0), min(columns.max() + half + 1, size)
         piece = (heightmap.instances[r0:r1, c0:c1] == index).astype(np.float32)
+        if balanced is not None:
+            # The piece's centroid less each grasp cell of the window, in cells.
+            to_row = rows.mean() - np.arange(r0, r1)[:, None]
+            to_column = columns.mean() - np.arange(c0, c1)[None, :]
         for rotation, (kernel, central_kernel) in enumerate(zip(kernels, central_kernels,
                                                                 strict=True)):
             cells = cv2.filter2D(piece, -1, kernel, borderType=cv2.BORDER_CONSTANT)
@@ -254,21 +258,14 @@ def PiecesClosedOver(heightmap: Heightmap, angles: np.ndarray, opening: float,
                                     borderType=cv2.BORDER_CONSTANT)
                 centred[rotation, r0:r1, c0:c1] |= counted & (near >= 0.5)
             if balanced is not None:
+                # The centroid's distance from the closing axis, across it (as _KernelAxes
+                # measures across).
+                theta = float(angles[rotation])
+                across = np.abs(-to_column * np.sin(theta) + to_row * np.cos(theta))
                 balanced[rotation, r0:r1, c0:c1] |= counted & (
-                    _CentroidAcrossAxis(rows, columns, r0, r1, c0, c1, float(angles[rotation]))
-                    * heightmap.pixel_size <= balance_reach)
+                    across * heightmap.pixel_size <= balance_reach)
     return ClosedOver(counts=counts, central=central, chord=chord, centred=centred,
                       balanced=balanced)
-
-
-def _CentroidAcrossAxis(rows: np.ndarray, columns: np.ndarray, r0: int, r1: int, c0: int,
-                        c1: int, theta: float) -> np.ndarray:
-    """(r1 - r0, c1 - c0): for the grasps at cells [r0:r1, c0:c1] across ``theta``, how
-    far, in cells, the centroid of the piece's cells (``rows``, ``columns``) lies from the
-    closing axis, across it (as _KernelAxes measures across)."""
-    d_row = rows.mean() - np.arange(r0, r1)[:, None]
-    d_column = columns.mean() - np.arange(c0, c1)[None, :]
-    return np.abs(-d_column * np.sin(theta) + d_row * np.cos(theta))
 
 
 def SinglePieceMask(heightmap: Heightmap, angles: np.ndarray, opening: float) -> np.ndarray:
