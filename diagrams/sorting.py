@@ -181,8 +181,8 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     control_plant = MakeControlPlant(scenario)
     gripper = plant.GetModelInstanceByName("robotiq_2f85")
     fingers = [plant.GetBodyByName(name, gripper) for name in ("left_finger", "right_finger")]
-    finger_geometries = {geometry for finger in fingers
-                         for geometry in plant.GetCollisionGeometriesForBody(finger)}
+    finger_geometry_bodies = {geometry: int(finger.index()) for finger in fingers
+                              for geometry in plant.GetCollisionGeometriesForBody(finger)}
     piece_geometry_bodies = {
         geometry: piece.body_index for piece in tracked
         for geometry in plant.GetCollisionGeometriesForBody(
@@ -207,7 +207,7 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     planner = builder.AddNamedSystem(
         "planner",
         Planner(pieces=tracked, finger_bodies={int(finger.index()) for finger in fingers},
-                finger_geometries=finger_geometries,
+                finger_geometry_bodies=finger_geometry_bodies,
                 piece_geometry_bodies=piece_geometry_bodies,
                 wall_geometry_bodies=wall_geometry_bodies,
                 brush_body_index=int(brush.index()),

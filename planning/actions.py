@@ -59,6 +59,8 @@ class Outcome(enum.Enum):
     LOST_AT_RELEASE = "lost_at_release"
     STUCK_TO_GRIPPER = "stuck_to_gripper"  # Still on the pads when they opened over the bin.
     MISSED = "missed"  # Nothing between the pads after closing.
+    # Pinched between the pads when they had closed, not held at the top of the lift.
+    SLIPPED_IN_LIFT = "slipped_in_lift"
     COLLISION = "collision"  # The fingers landed on a piece or a tray wall; nothing grasped.
     PUSHED = "pushed"  # A push moved pieces and none left the workspace.
     PUSHED_OUT = "pushed_out"  # Pieces left the workspace during the action.
@@ -71,6 +73,7 @@ class Outcome(enum.Enum):
 FAILURE_CAUSES = (
     "missed",  # Nothing between the pads after closing.
     "collision",  # The fingers landed on a piece or a tray wall.
+    "slipped_in_lift",  # Pinched when the pads had closed, out of them at the lift's top.
     "dropped_in_transit",  # Held after the lift, slipped or dropped before the bin.
     "lost_at_release",  # Held over the bin until the release, but did not end in it.
     "stuck_to_gripper",  # Still on the pads after the release.
@@ -115,6 +118,9 @@ class ActionRecord:
     neighbour_contact_force: float = 0.0
     # Pieces moved by the action that were neither carried nor put into a bin.
     pieces_disturbed: list[str] = dataclasses.field(default_factory=list)
+    # Pieces both pads pressed on when they had closed (grasps; planner.PINCH_FORCE): a
+    # grasp that pinched one and held none at the top of the lift slipped in the lift.
+    pieces_pinched_at_close: list[str] = dataclasses.field(default_factory=list)
     # Pieces between the pads at the top of the lift (grasps): two or more is a multi-pick,
     # whether it went into a bin or back over the tray.
     pieces_lifted: list[str] = dataclasses.field(default_factory=list)

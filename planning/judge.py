@@ -75,32 +75,59 @@ def MaximumPieceSpeed(body_velocities, pieces: list[TrackedPiece]) -> float:
     )
 
 
-def FingerContactForces(contact_results: ContactResults, finger_geometries: set,
+def _ContactForces(contact_results: ContactResults):
+    """(the two geometry ids, the contact force on the first, N, in the world frame) of every
+    contact: hydroelastic patches and point pairs alike."""
+    for i in range(contact_results.num_hydroelastic_contacts()):
+        info = contact_results.hydroelastic_contact_info(i)
+        surface = info.contact_surface()
+        yield (surface.id_M(), surface.id_N()), info.F_Ac_W().translational()
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        pair = info.point_pair()
+        yield (pair.id_A, pair.id_B), info.contact_force()
+
+
+def FingerContactForces(contact_results: ContactResults, finger_geometries,
                         geometry_bodies: dict) -> dict[int, float]:
     """The largest finger contact force on each touched body, N.
 
     Contacts (hydroelastic patches and point pairs alike) are matched by geometry id: a
-    finger geometry against one of ``geometry_bodies`` (geometry id -> body index), such as
-    the pieces' or the tray walls'.
+    finger geometry (of ``finger_geometries``, a set or a mapping) against one of
+    ``geometry_bodies`` (geometry id -> body index), such as the pieces' or the tray walls'.
     """
     forces: dict[int, float] = {}
-
-    def Add(ids: set, force: float) -> None:
-        if ids & finger_geometries:
+    for ids, F_W in _ContactForces(contact_results):
+        if any(geometry in finger_geometries for geometry in ids):
+            force = float(np.linalg.norm(F_W))
             for geometry in ids:
                 if geometry in geometry_bodies:
                     body = geometry_bodies[geometry]
                     forces[body] = max(forces.get(body, 0.0), force)
-
-    for i in range(contact_results.num_hydroelastic_contacts()):
-        info = contact_results.hydroelastic_contact_info(i)
-        surface = info.contact_surface()
-        Add({surface.id_M(), surface.id_N()}, float(np.linalg.norm(info.F_Ac_W().translational())))
-    for i in range(contact_results.num_point_pair_contacts()):
-        info = contact_results.point_pair_contact_info(i)
-        pair = info.point_pair()
-        Add({pair.id_A, pair.id_B}, float(np.linalg.norm(info.contact_force())))
     return forces
+
+
+def PinchedBodies(contact_results: ContactResults, finger_geometry_bodies: dict,
+                  geometry_bodies: dict, closing_axis_W: np.ndarray, minimum_force: float,
+                  minimum_cosine: float) -> set[int]:
+    """The bodies of ``geometry_bodies`` (geometry id -> body index) squeezed between the
+    fingers: each finger presses on the body with at least ``minimum_force``, N, within
+    acos(``minimum_cosine``) of the pads' closing axis (``closing_axis_W``, unit). A pad
+    resting on a piece from above, as when the closing pads have pushed it out from between
+    them, presses across that axis. ``finger_geometry_bodies`` maps each finger geometry to
+    its finger's body index."""
+    touched_by: dict[int, set[int]] = {}
+    for ids, F_W in _ContactForces(contact_results):
+        fingers = {finger_geometry_bodies[g] for g in ids if g in finger_geometry_bodies}
+        force = float(np.linalg.norm(F_W))
+        if (not fingers or force < minimum_force
+                or abs(float(np.dot(F_W, closing_axis_W))) < minimum_cosine * force):
+            continue
+        for geometry in ids:
+            if geometry in geometry_bodies:
+                touched_by.setdefault(geometry_bodies[geometry], set()).update(fingers)
+    fingers = set(finger_geometry_bodies.values())
+    return {body for body, touching in touched_by.items() if touching == fingers}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +146,8 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
                 tracking_error: float = 0.0, unreachable_error: float = np.inf,
                 timed_out: bool = False, held_after_release: tuple[str, ...] = (),
                 held_at_release: tuple[str, ...] = (),
-                returned_to_tray: bool = False) -> Judgement:
+                returned_to_tray: bool = False,
+                pinched_at_close: tuple[str, ...] = ()) -> Judgement:
     """Classifies one action's outcome from the pieces' locations before and after it.
 
     An action cut short by the episode's time budget is a timeout; one during which the tcp
@@ -132,11 +160,14 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
     bin, ``held_after_release`` those still there when they had opened. With
     ``returned_to_tray`` the pads opened over the tray instead (the bin check saw a mixed
     multi-pick): what went into no bin is ``returned_to_tray``, a failed multi-pick.
+    ``pinched_at_close`` are the pieces both pads pressed on when they had closed: a grasp
+    that held one of them then but none at the top of the lift slipped in the lift, one that
+    held none missed.
     """
     judgement = _JudgeAction(action_type, pieces, locations_before, locations_after,
                              positions_before, positions_after, held_after_lift,
                              approach_contact_force, collision_force, held_after_release,
-                             held_at_release, returned_to_tray)
+                             held_at_release, returned_to_tray, pinched_at_close)
     if timed_out:
         return dataclasses.replace(judgement, outcome=Outcome.TIMEOUT, failure_cause="timeout")
     failed = judgement.outcome in (Outcome.MISSED, Outcome.NO_EFFECT)
@@ -149,7 +180,7 @@ def JudgeAction(*, action_type: str, pieces: list[TrackedPiece], locations_befor
 def _JudgeAction(action_type, pieces, locations_before, locations_after, positions_before,
                  positions_after, held_after_lift, approach_contact_force,
                  collision_force, held_after_release, held_at_release,
-                 returned_to_tray=False) -> Judgement:
+                 returned_to_tray=False, pinched_at_close=()) -> Judgement:
     moved = [piece.name for piece, before, after in
              zip(pieces, positions_before, positions_after, strict=True)
              if np.linalg.norm(after - before) > MOVED_DISTANCE]
@@ -186,6 +217,8 @@ def _JudgeAction(action_type, pieces, locations_before, locations_after, positio
         outcome, cause = Outcome.DROPPED_IN_TRANSIT, "dropped_in_transit"
     elif approach_contact_force > collision_force:
         outcome, cause = Outcome.COLLISION, "collision"
+    elif pinched_at_close:
+        outcome, cause = Outcome.SLIPPED_IN_LIFT, "slipped_in_lift"
     else:
         outcome, cause = Outcome.MISSED, "missed"
     if out and cause is None:

@@ -44,6 +44,7 @@ from planning.judge import (
     JudgeAction,
     MaximumPieceSpeed,
     PiecePositions,
+    PinchedBodies,
     TrackedPiece,
     WorkspaceRegions,
 )
@@ -63,6 +64,13 @@ from scrapsort.scenario import EpisodeConfig
 # A contact force above this between the fingers and a piece before the pads close means the
 # fingers landed on a piece, N.
 COLLISION_FORCE = 2.0
+# A piece both fingers press on with at least this force each when the pads have closed is
+# pinched between them, N (a piece resting against one pad presses with its weight, 0.1-0.3
+# N; the pads grip with tens of newtons).
+PINCH_FORCE = 1.0
+# ... along the pads' closing axis, within acos of this of it: a pad resting on a piece from
+# above, as when the closing pads have pushed it out from between them, presses across it.
+PINCH_COSINE = 0.5
 # Shortest wait after an action before judging it, s.
 MINIMUM_SETTLE_WAIT = 0.2
 # A tcp farther than this from its commanded position, while it reaches for the action's
@@ -103,6 +111,8 @@ class PlannerState:
     # The largest finger contact force on a piece or a tray wall before the pads close, N.
     approach_force: float = 0.0
     width_at_close: float | None = None
+    # The pieces both pads pressed on when they had closed (PINCH_FORCE).
+    pinched_at_close: tuple[str, ...] = ()
     width_after_lift: float | None = None
     held_after_lift: tuple[str, ...] = ()
     # Pieces still in the air when the pads have opened over the bin, after the last release
@@ -161,7 +171,7 @@ class Planner(LeafSystem):
     """
 
     def __init__(self, *, pieces: list[TrackedPiece], finger_bodies: set[int],
-                 finger_geometries: set, piece_geometry_bodies: dict,
+                 finger_geometry_bodies: dict, piece_geometry_bodies: dict,
                  wall_geometry_bodies: dict, brush_body_index: int,
                  tcp_body_index: int, X_BT: RigidTransform,
                  regions: WorkspaceRegions, geometry: PrimitiveGeometry, episode: EpisodeConfig,
@@ -178,7 +188,10 @@ class Planner(LeafSystem):
         self._tray_pixels = tray_pixels
         self._floor_depth = floor_depth
         self._pieces = list(pieces)
-        self._finger_geometries = set(finger_geometries)
+        # Each finger geometry's finger body index.
+        self._finger_geometry_bodies = dict(finger_geometry_bodies)
+        self._piece_geometry_bodies = dict(piece_geometry_bodies)
+        self._piece_names = {piece.body_index: piece.name for piece in pieces}
         # What the fingers' contacts are read against, by geometry: the pieces, and the tray
         # walls (fingers landing on a wall collide). One pass over the contacts serves both.
         self._touched_geometry_bodies = {**piece_geometry_bodies, **wall_geometry_bodies}
@@ -274,7 +287,7 @@ class Planner(LeafSystem):
         time = context.get_time()
         plan = state.plan
         contacts = self._contact_results.Eval(context)
-        forces = FingerContactForces(contacts, self._finger_geometries,
+        forces = FingerContactForces(contacts, self._finger_geometry_bodies,
                                      self._touched_geometry_bodies)
         wall_force = max((forces.pop(body, 0.0) for body in self._wall_bodies), default=0.0)
         force = max(forces.values(), default=0.0)
@@ -295,6 +308,12 @@ class Planner(LeafSystem):
         width = float(self._gripper_width.Eval(context)[0])
         if close is not None and time >= close[1] and state.width_at_close is None:
             updates["width_at_close"] = width
+            closing_axis_W = poses[self._left_finger_index].rotation().col(1)  # y_F.
+            pinched = PinchedBodies(contacts, self._finger_geometry_bodies,
+                                    self._piece_geometry_bodies, closing_axis_W, PINCH_FORCE,
+                                    PINCH_COSINE)
+            updates["pinched_at_close"] = tuple(sorted(self._piece_names[body]
+                                                       for body in pinched))
         lift = plan.phases.get("lift")
         X_WF = poses[self._left_finger_index]
         if lift is not None and time >= lift[1] and state.width_after_lift is None:
@@ -410,7 +429,8 @@ class Planner(LeafSystem):
         return dataclasses.replace(
             state, mode=Mode.EXECUTING, mode_start_time=time, plan=plan, action=action,
             action_start_time=time, locations_before=locations, positions_before=positions,
-            peak_force=0.0, approach_force=0.0, width_at_close=None, width_after_lift=None,
+            peak_force=0.0, approach_force=0.0, width_at_close=None, pinched_at_close=(),
+            width_after_lift=None,
             held_after_lift=(), held_after_release=None, held_at_release=None,
             release_retries=0, force_at_lift=None,
             X_FPieces_lift=(), slip=None,
@@ -482,6 +502,7 @@ class Planner(LeafSystem):
             held_at_release=tuple(state.held_at_release or ()),
             returned_to_tray=(state.bin_check is not None
                               and state.bin_check.bin == BACK_TO_TRAY),
+            pinched_at_close=state.pinched_at_close,
         )
         held = set(state.held_after_lift)
         forces = dict(state.forces_by_body)
@@ -499,6 +520,7 @@ class Planner(LeafSystem):
             failure_cause=judgement.failure_cause,
             peak_finger_contact_force=round(state.peak_force, 3),
             width_at_close=_Rounded(state.width_at_close),
+            pieces_pinched_at_close=list(state.pinched_at_close),
             width_after_lift=_Rounded(state.width_after_lift),
             pieces_moved=judgement.pieces_moved,
             pieces_into_bins=judgement.pieces_into_bins,

@@ -57,6 +57,13 @@ WRONG_BIN_GRASP = _Grasp(0.44, 0.0, math.pi / 2, "CuAl")
 SCENES = {
     # Closing on an empty patch of the tray.
     "missed": {"episode": {"script": [_Grasp(0.55, 0.1, 0.0)]}},
+    # Closing along the piece: the pads press on its two ends, 45 mm apart, and slide in over
+    # them as they close; when the close ends (pads 11 mm apart) both still press along the
+    # closing axis, and within 0.1 s the piece has popped out under them, which then meet.
+    # Found by trying grasps of it (2026-12-24): 3 mm either side in x slip too (2-8 mm apart
+    # when the close ends); turned by 0.08 rad, the pads are over it by then (missed), and
+    # across it (theta = pi / 2) they lift it.
+    "slipped_in_lift": {"episode": {"script": [_Grasp(0.45, 0.0, 0.0)]}},
     # The left pad comes down right on top of a piece lying across its path.
     "collision": {"pile": {"placements": [[0.45, 0.0, math.pi / 2]]},
                   "episode": {"script": [_Grasp(0.4925, 0.0, 0.0)]}},
@@ -144,6 +151,12 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
     assert record["failure_cause"] == cause
     assert record["failure_cause"] in FAILURE_CAUSES
     assert Outcome(record["outcome"])  # One of the judge's outcomes.
+    if cause == "slipped_in_lift":
+        assert record["pieces_pinched_at_close"] == ["scrap_000"]  # Between the pads,
+        assert record["width_at_close"] > 0.001
+        assert record["pieces_lifted"] == []  # and out of them at the top of the lift.
+    if cause in ("missed", "collision"):
+        assert record["pieces_pinched_at_close"] == []
     if cause == "pushed_out_of_workspace":
         assert record["pieces_out_of_workspace"] == ["scrap_000"]
     if cause == "unreachable":

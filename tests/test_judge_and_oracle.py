@@ -32,14 +32,14 @@ REGIONS = WorkspaceRegions(
 )
 
 
-def _Judge(after: list[str], held=(), approach_force=0.0, action_type="grasp"):
+def _Judge(after: list[str], held=(), approach_force=0.0, action_type="grasp", pinched=()):
     before = np.array([[0.4, 0.0, 0.012], [0.5, 0.0, 0.012]])
     moved = before + np.array([[0.1, 0, 0], [0.1, 0, 0]])
     return JudgeAction(action_type=action_type, pieces=PIECES,
                        locations_before=["tray", "tray"], locations_after=after,
                        positions_before=before, positions_after=moved,
                        held_after_lift=list(held), approach_contact_force=approach_force,
-                       collision_force=2.0)
+                       collision_force=2.0, pinched_at_close=pinched)
 
 
 @pytest.mark.parametrize("after, held, force, outcome", [
@@ -53,6 +53,16 @@ def _Judge(after: list[str], held=(), approach_force=0.0, action_type="grasp"):
 ])
 def test_grasp_outcomes(after, held, force, outcome):
     assert _Judge(after, held, force).outcome == outcome
+
+
+@pytest.mark.parametrize("held, force, outcome", [
+    ((), 0.0, Outcome.SLIPPED_IN_LIFT),  # Pinched when the pads closed, gone at the lift's top.
+    ((), 5.0, Outcome.COLLISION),  # A finger landed on a piece first: that is the cause.
+    (("a",), 0.0, Outcome.DROPPED_IN_TRANSIT),  # Still held at the top of the lift.
+])
+def test_a_pinched_piece_is_judged_by_where_the_pads_lost_it(held, force, outcome):
+    judgement = _Judge(["tray", "tray"], held, force, pinched=("a",))
+    assert judgement.outcome == outcome and judgement.failure_cause == outcome.value
 
 
 def _JudgeCarried(after, held_at_release):
@@ -114,6 +124,9 @@ def test_unreachable_and_timeout():
 
     assert Judge(tracking_error=0.1, unreachable_error=0.03).failure_cause == "unreachable"
     assert Judge(tracking_error=0.01, unreachable_error=0.03).failure_cause == "missed"
+    # A piece between the pads when they closed: the arm got there.
+    assert Judge(tracking_error=0.1, unreachable_error=0.03,
+                 pinched_at_close=("a",)).failure_cause == "slipped_in_lift"
     # A finger on a wall holds the arm up: the lag comes from the collision.
     assert Judge(tracking_error=0.1, unreachable_error=0.03,
                  approach_contact_force=5.0).failure_cause == "collision"

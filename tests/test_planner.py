@@ -37,7 +37,7 @@ def _PlannerAfter(seconds: float, X_WT: RigidTransform, hanging: bool = False):
         pieces.append(TrackedPiece("scrap_001", "Cu", HANGING_BODY))
     planner = Planner(
         pieces=pieces, finger_bodies=FINGER_BODIES,
-        finger_geometries=set(), piece_geometry_bodies={}, wall_geometry_bodies={},
+        finger_geometry_bodies={}, piece_geometry_bodies={}, wall_geometry_bodies={},
         brush_body_index=BRUSH_BODY, tcp_body_index=TCP_BODY, X_BT=RigidTransform(),
         regions=WorkspaceRegions(tray=Region((0.45, 0.0), 0.225, 0.0, 0.2), bins={},
                                  held_height=0.09),

@@ -1,8 +1,9 @@
 """The Grasp Network's rewards (paper Sec. V-C), from what the judge says became of a grasp.
 
 +1: the grasp succeeded and what it carried went into the correct bin.
- 0: the grasp failed: finger collision, a miss, a piece dropped in transit or stuck to the
-    pads, an unreachable motion or a timeout (nothing was sorted, rightly or wrongly).
+ 0: the grasp failed: finger collision, a miss, a piece slipped in the lift, dropped in
+    transit or stuck to the pads, an unreachable motion or a timeout (nothing was sorted,
+    rightly or wrongly).
 -1: the grasp succeeded but sorted wrongly: one piece into another class's bin
     (misclassification), or several pieces at once of which any is in another class's bin
     (a multi-pick of mixed classes).
@@ -20,9 +21,9 @@ SORTED_REWARD = 1.0
 FAILED_REWARD = 0.0
 WRONGLY_SORTED_REWARD = -1.0
 
-_FAILED_GRASPS = (Outcome.MISSED, Outcome.COLLISION, Outcome.DROPPED_IN_TRANSIT,
-                  Outcome.LOST_AT_RELEASE, Outcome.STUCK_TO_GRIPPER, Outcome.UNREACHABLE,
-                  Outcome.TIMEOUT, Outcome.RETURNED_TO_TRAY)
+_FAILED_GRASPS = (Outcome.MISSED, Outcome.COLLISION, Outcome.SLIPPED_IN_LIFT,
+                  Outcome.DROPPED_IN_TRANSIT, Outcome.LOST_AT_RELEASE, Outcome.STUCK_TO_GRIPPER,
+                  Outcome.UNREACHABLE, Outcome.TIMEOUT, Outcome.RETURNED_TO_TRAY)
 
 
 def GraspReward(outcome: Outcome, pieces_into_bins: Mapping[str, str] | None = None,
