@@ -111,6 +111,10 @@ class ActionRecord:
     pieces_near_action: int = 0
     # Finger contact force on the held pieces at the top of the lift, N (grasps).
     finger_force_at_lift: float | None = None
+    # Each piece held at the top of the lift (grasps): its centre of mass's distance from the
+    # line through the pads' centres, across the pads (the horizontal lever arm of its weight
+    # about that line), m.
+    offset_across_pads_at_lift: dict[str, float] = dataclasses.field(default_factory=dict)
     # Largest displacement of a held piece relative to the fingers between the top of the lift
     # and the release, m (grasps): slip in transport.
     slip_during_transport: float | None = None

@@ -527,6 +527,8 @@ class Planner(LeafSystem):
             pieces_out_of_workspace=judgement.pieces_out_of_workspace,
             **_Clutter(action, state.positions_before, state.locations_before),
             finger_force_at_lift=_Rounded(state.force_at_lift, 3),
+            offset_across_pads_at_lift=_OffsetsAcrossPads(state.X_FPieces_lift,
+                                                          self._piece_names),
             slip_during_transport=_Rounded(state.slip),
             neighbour_contact_force=round(neighbour_force, 3),
             pieces_disturbed=[name for name in judgement.pieces_moved if name not in carried],
@@ -597,6 +599,15 @@ def _Clutter(action: Action, positions: np.ndarray, locations) -> dict[str, int]
     near = [p for p in in_tray
             if np.hypot(p[0] - action.x, p[1] - action.y) <= CLUTTER_RADIUS]
     return {"pieces_in_tray_before": len(in_tray), "pieces_near_action": len(near)}
+
+
+def _OffsetsAcrossPads(X_FPieces: tuple[tuple[int, RigidTransform], ...],
+                       names: dict[int, str]) -> dict[str, float]:
+    """Each piece's distance from the line through the pads' centres, across the pads, m:
+    |x_F| of its pose in the left finger's frame F (the pads close along y_F, their centres
+    at x_F = 0; a piece's body origin is its centre of mass, models/scrap/body.py)."""
+    return {names[body]: round(abs(float(X_FP.translation()[0])), 5)
+            for body, X_FP in X_FPieces}
 
 
 def _Rounded(value: float | None, digits: int = 5) -> float | None:

@@ -26,9 +26,20 @@ CLUTTER_BINS = ((0, 1), (1, 2), (2, 4), (4, 1000))
 # high): the first is pads closed on nothing; the force they hold a piece with grows with the
 # opening below 30 mm (README, Modelling notes, 2F-85), so the thin grasps come next.
 WIDTH_AT_CLOSE_BINS_MM = (0.0, 0.5, 6.0, 12.0, 20.0, 1000.0)
-WIDTH_AT_CLOSE_LABELS = tuple(
-    f"{low:g}-{high:g} mm" if high < WIDTH_AT_CLOSE_BINS_MM[-1] else f">={low:g} mm"
-    for low, high in zip(WIDTH_AT_CLOSE_BINS_MM[:-1], WIDTH_AT_CLOSE_BINS_MM[1:], strict=True))
+# Bins of how far a grasp held its piece off the line through the pads' centres at the top of
+# the lift (the largest of a record's offset_across_pads_at_lift), mm, [low, high): the
+# lever arm of the piece's weight about the line the pads hold it on.
+OFFSET_ACROSS_PADS_BINS_MM = (0.0, 5.0, 10.0, 15.0, 20.0, 1000.0)
+
+
+def _MillimetreLabels(edges: tuple[float, ...]) -> tuple[str, ...]:
+    """"low-high mm" for each bin of ``edges``, the last ">=low mm"."""
+    return tuple(f"{low:g}-{high:g} mm" if high < edges[-1] else f">={low:g} mm"
+                 for low, high in zip(edges[:-1], edges[1:], strict=True))
+
+
+WIDTH_AT_CLOSE_LABELS = _MillimetreLabels(WIDTH_AT_CLOSE_BINS_MM)
+OFFSET_ACROSS_PADS_LABELS = _MillimetreLabels(OFFSET_ACROSS_PADS_BINS_MM)
 SORTED = "sorted_correctly"
 
 
@@ -88,14 +99,27 @@ def _ClutterBin(record: dict) -> str:
                  if bounds[0] <= near < bounds[1]), "?")
 
 
-def _WidthBin(record: dict) -> str:
-    """The WIDTH_AT_CLOSE_BINS_MM label of a grasp record's pad opening at closing."""
-    width = record.get("width_at_close")
-    edges = WIDTH_AT_CLOSE_BINS_MM
-    for label, low, high in zip(WIDTH_AT_CLOSE_LABELS, edges[:-1], edges[1:], strict=True):
-        if width is not None and low <= 1000.0 * width < high:
+def _MillimetreBin(value: float | None, edges: tuple[float, ...],
+                   labels: tuple[str, ...]) -> str:
+    """The label of the bin of ``edges`` (mm) that ``value`` (m) falls in; "?" for None."""
+    for label, low, high in zip(labels, edges[:-1], edges[1:], strict=True):
+        if value is not None and low <= 1000.0 * value < high:
             return label
     return "?"
+
+
+def _WidthBin(record: dict) -> str:
+    """The WIDTH_AT_CLOSE_BINS_MM label of a grasp record's pad opening at closing."""
+    return _MillimetreBin(record.get("width_at_close"), WIDTH_AT_CLOSE_BINS_MM,
+                          WIDTH_AT_CLOSE_LABELS)
+
+
+def _OffsetBin(record: dict) -> str:
+    """The OFFSET_ACROSS_PADS_BINS_MM label of the held piece farthest off the pads' line at
+    the top of the lift; "?" when none was held (or the record is older than the field)."""
+    offsets = record.get("offset_across_pads_at_lift")
+    return _MillimetreBin(max(offsets.values()) if offsets else None,
+                          OFFSET_ACROSS_PADS_BINS_MM, OFFSET_ACROSS_PADS_LABELS)
 
 
 def _EdgeBin(value: float | None, edges: tuple[float, ...], digits: str = "g") -> str:
@@ -243,6 +267,9 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
                   for label in map(_ClutterLabel, CLUTTER_BINS)}
     width_labels = [*WIDTH_AT_CLOSE_LABELS, "?"]
     by_width = {label: [r for r in grasps if _WidthBin(r) == label] for label in width_labels}
+    offset_labels = [*OFFSET_ACROSS_PADS_LABELS, "?"]
+    by_offset = {label: [r for r in grasps if _OffsetBin(r) == label]
+                 for label in offset_labels}
     def CausesBy(key) -> dict[str, dict[str, int]]:
         table: dict[str, dict[str, int]] = {}
         for record in grasps:
@@ -255,6 +282,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         return _EdgeBin(record["confidence"], CONFIDENCE_BINS, ".1f")
 
     causes_by_width = CausesBy(_WidthBin)
+    causes_by_offset = CausesBy(_OffsetBin)
     calibration = []
     for low, high in zip(CONFIDENCE_BINS[:-1], CONFIDENCE_BINS[1:], strict=True):
         chosen = [r for r in grasps if low <= r["confidence"] < high]
@@ -291,6 +319,11 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         "grasp_failure_causes_by_width_at_close": {
             label: causes_by_width[label] for label in width_labels
             if label in causes_by_width},
+        "grasps_by_offset_across_pads_at_lift": {k: _GraspStats(v)
+                                                 for k, v in by_offset.items() if v},
+        "grasp_failure_causes_by_offset_across_pads_at_lift": {
+            label: causes_by_offset[label] for label in offset_labels
+            if label in causes_by_offset},
         "grasp_failure_causes_by_confidence": CausesBy(ConfidenceBin),
         "grasps_by_class_score": {label: _GraspStats(by_score[label]) for label in
                                   sorted(by_score, key=lambda b: (b == "?", b))},

@@ -110,9 +110,10 @@ def fixed_campaign(tmp_path):
         "pieces_per_class": {"Cu": 1, "CuAl": 1}}, [
         _Record(0, "push", "pushed"),
         {**_Record(1, "grasp", "sorted_correctly", confidence=0.9, near=0, width=0.004),
-         "checked_bin": "Cu"},
+         "checked_bin": "Cu", "offset_across_pads_at_lift": {"scrap_000": 0.003}},
         {**_Record(2, "grasp", "sorted_correctly", confidence=0.7, near=2, target="CuAl",
-                   width=0.025, class_score=0.97), "checked_bin": "CuAl"},
+                   width=0.025, class_score=0.97), "checked_bin": "CuAl",
+         "offset_across_pads_at_lift": {"scrap_000": 0.004, "scrap_001": 0.012}},
     ])
     _WriteEpisode(out / "episodes" / "seed_000001", {
         **base, "pieces_total": 2, "pieces_sorted_correctly": 1, "pieces_in_wrong_bin": 1,
@@ -127,7 +128,8 @@ def fixed_campaign(tmp_path):
         {**_Record(0, "grasp", "missed", "missed", confidence=0.3, force=0.0, near=3,
                    width=0.0), "snapshot": "snapshots/action_000.png"},
         {**_Record(1, "grasp", "wrong_bin", "wrong_bin", confidence=0.9, near=0,
-                   width=0.0045, class_score=0.62), "checked_bin": "CuAl"},
+                   width=0.0045, class_score=0.62), "checked_bin": "CuAl",
+         "offset_across_pads_at_lift": {"scrap_001": 0.017}},
         _Record(2, "grasp", "sorted_correctly", confidence=0.9, near=1, width=0.006),
     ])
     snapshots = out / "episodes" / "seed_000001" / "snapshots"
@@ -184,6 +186,15 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     assert a["grasps_by_width_at_close"]["6-12 mm"]["successes"] == 1
     assert a["grasp_failure_causes_by_width_at_close"]["0-0.5 mm"]["missed"] == 1
     assert a["grasp_failure_causes_by_width_at_close"]["0.5-6 mm"]["wrong_bin"] == 1
+    # Held pieces off the pads' line at the lift's top: 3 mm; 4 and 12 mm (the farther
+    # counts); 17 mm (the wrong bin); the miss and the last grasp recorded none.
+    assert list(a["grasps_by_offset_across_pads_at_lift"]) == ["0-5 mm", "10-15 mm",
+                                                              "15-20 mm", "?"]
+    assert a["grasps_by_offset_across_pads_at_lift"]["10-15 mm"]["successes"] == 1
+    assert a["grasps_by_offset_across_pads_at_lift"]["15-20 mm"]["successes"] == 0
+    assert a["grasps_by_offset_across_pads_at_lift"]["?"]["grasps"] == 2
+    assert a["grasp_failure_causes_by_offset_across_pads_at_lift"]["15-20 mm"][
+        "wrong_bin"] == 1
     # Class scores 0.97 (sorted) and 0.62 (the wrong bin); the other three recorded none.
     assert list(a["grasps_by_class_score"]) == ["0.6-0.8", "0.95-1", "?"]
     assert a["grasps_by_class_score"]["0.95-1"] == {"grasps": 1, "successes": 1,
