@@ -126,8 +126,9 @@ class PushGraspPolicy:
                                    prediction.column)
         closed_over = InstanceClosedOver(heightmap, prediction.theta, prediction.row,
                                          prediction.column, self._motion.pregrasp_opening)
-        fingertip_height = self.FingertipHeight(heightmap, prediction.theta, prediction.row,
-                                                prediction.column)
+        fingertip_height = self._FingertipHeightOver(heightmap, prediction.theta,
+                                                     prediction.row, prediction.column,
+                                                     closed_over)
         return GraspAction(x=prediction.x, y=prediction.y, theta=prediction.theta,
                            target_bin=target_bin, confidence=prediction.confidence,
                            opening=opening,
@@ -151,8 +152,16 @@ class PushGraspPolicy:
         clearance) with ``grasp_below_top`` off or no piece between the pads."""
         if self._config.grasp_below_top <= 0.0:
             return None
+        instance = InstanceClosedOver(heightmap, theta, row, column,
+                                      self._motion.pregrasp_opening)
+        return self._FingertipHeightOver(heightmap, theta, row, column, instance)
+
+    def _FingertipHeightOver(self, heightmap: Heightmap, theta: float, row: int, column: int,
+                             instance: int | None) -> float | None:
+        """FingertipHeight, given the detection the pads close over (InstanceClosedOver)."""
+        if self._config.grasp_below_top <= 0.0:
+            return None
         opening = self._motion.pregrasp_opening
-        instance = InstanceClosedOver(heightmap, theta, row, column, opening)
         top = (None if instance is None
                else TopClosedOver(heightmap, theta, row, column, opening, instance))
         if top is None:
