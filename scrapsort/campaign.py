@@ -74,7 +74,7 @@ def RunEpisodeTask(task: EpisodeTask) -> EpisodeResult:
     out_dir = pathlib.Path(task.out_dir)
     started = time.perf_counter()
     try:
-        overrides = _MergedOverrides(task)
+        overrides = MergedOverrides(task)
         scenario = LoadScenario(name_or_file=task.scenario, overrides=overrides)
         RunEpisode(scenario, out_dir, record_replay=task.record_replay, show_progress=False)
         return EpisodeResult(seed=task.seed, status="done", out_dir=task.out_dir,
@@ -90,7 +90,8 @@ def RunEpisodeTask(task: EpisodeTask) -> EpisodeResult:
                              wall_time_s=time.perf_counter() - started, error=message)
 
 
-def _MergedOverrides(task: EpisodeTask) -> str:
+def MergedOverrides(task: EpisodeTask) -> str:
+    """The task's scenario overrides with its seed and policy merged in (YAML)."""
     import yaml
 
     merged = yaml.safe_load(task.overrides) if task.overrides else {}

@@ -34,9 +34,9 @@ from scrapsort.errors import UserInputError
 from scrapsort.scenario import DEFAULT_SCENARIO_NAME, LoadScenario
 
 
-def _EpisodeCommand(arguments: argparse.Namespace) -> int:
-    from scrapsort.episode import RunEpisode  # Imported late: it loads Drake's systems.
-
+def _EpisodeScenario(arguments: argparse.Namespace):
+    """The scenario of ``episode``'s (and ``trace``'s) --scenario, --seed, --pieces, --policy
+    and --set."""
     overrides = {}
     if arguments.seed is not None:
         overrides["random_seed"] = arguments.seed
@@ -46,13 +46,44 @@ def _EpisodeCommand(arguments: argparse.Namespace) -> int:
         overrides["episode"] = {"policy": arguments.policy}
     if arguments.set:
         overrides = _MergeOverrides(overrides, arguments.set)
-    scenario = LoadScenario(name_or_file=arguments.scenario,
-                            overrides=yaml.safe_dump(overrides) if overrides else None)
+    return LoadScenario(name_or_file=arguments.scenario,
+                        overrides=yaml.safe_dump(overrides) if overrides else None)
+
+
+def _EpisodeCommand(arguments: argparse.Namespace) -> int:
+    from scrapsort.episode import RunEpisode  # Imported late: it loads Drake's systems.
+
+    scenario = _EpisodeScenario(arguments)
     out_dir = pathlib.Path(arguments.out) if arguments.out else pathlib.Path(
         "runs", f"episode_seed{scenario.random_seed}")
     summary = RunEpisode(scenario, out_dir, record_replay=not arguments.no_replay)
     print(json.dumps(summary.__dict__, indent=2))
     print(f"run folder: {out_dir}", file=sys.stderr)
+    return 0
+
+
+def _TraceCommand(arguments: argparse.Namespace) -> int:
+    from scrapsort.trace import TRACE_FILE, CampaignSource, TraceAction, TraceSource
+
+    if arguments.campaign:
+        if arguments.seed is None:
+            raise UserInputError("--campaign needs --seed: which of its episodes to trace")
+        if arguments.set or arguments.pieces is not None or arguments.policy:
+            raise UserInputError("--campaign takes the scenario from campaign.json: "
+                                 "no --set, --pieces or --policy")
+        source = CampaignSource(pathlib.Path(arguments.campaign), arguments.seed,
+                                arguments.action)
+    else:
+        source = TraceSource(scenario=_EpisodeScenario(arguments), campaign_record=None)
+    out_dir = pathlib.Path(arguments.out)
+    result = TraceAction(source, arguments.action, out_dir)
+    record = result["record"]
+    print(f"action {arguments.action}: {record['action_type']} -> {record['outcome']}; "
+          f"{result['rows']} rows in {out_dir / TRACE_FILE}")
+    if result["campaign_record_equal"] is False:
+        print("the re-run's record of the action differs from the campaign's (another "
+              "install, or a version whose records or labels differ): the trace is of the "
+              "re-run", file=sys.stderr)
     return 0
 
 
@@ -260,6 +291,24 @@ def MakeParser() -> argparse.ArgumentParser:
     episode.add_argument("--no-replay", action="store_true",
                          help="do not record replay.html (faster)")
     episode.set_defaults(handler=_EpisodeCommand)
+
+    trace = commands.add_parser(
+        "trace", help="re-run an episode to the end of one action, logging the pieces at the "
+                      "pads at every step (trace.csv)")
+    trace.add_argument("--campaign", help="a campaign folder: trace its episode of --seed "
+                                          "(scenario, overrides and policy from campaign.json)")
+    trace.add_argument("--scenario", default=DEFAULT_SCENARIO_NAME,
+                       help="without --campaign: the scenario, as for episode")
+    trace.add_argument("--seed", type=int, help="random seed of the episode")
+    trace.add_argument("--pieces", type=int, help="without --campaign: number of pieces")
+    trace.add_argument("--policy", help="without --campaign: the policy")
+    trace.add_argument("--set", help="without --campaign: extra YAML overrides")
+    trace.add_argument("--action", type=int, required=True,
+                       help="the action to trace: its record's index in episode.jsonl "
+                            "(0 for the first)")
+    trace.add_argument("--out", required=True, help="folder for trace.csv, trace.json and "
+                                                    "the re-run's records")
+    trace.set_defaults(handler=_TraceCommand)
 
     dataset = commands.add_parser(
         "dataset", help="render a labeled image dataset (COCO) of settled scrap; resumable")

@@ -13,6 +13,7 @@ import pathlib
 import shutil
 import sys
 import time
+from collections.abc import Callable
 
 from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
@@ -87,9 +88,15 @@ def _Progress(message: str, enabled: bool) -> None:
         print(message, file=sys.stderr, flush=True)
 
 
+# The end reason of an episode stopped after an action by ``RunEpisode(stop_after_action=)``.
+STOPPED_AFTER_ACTION = "stopped_after_action"
+
+
 def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool = True,
                show_progress: bool = True,
-               cache_dir: pathlib.Path | None = None) -> EpisodeSummary:
+               cache_dir: pathlib.Path | None = None,
+               watch: Callable | None = None,
+               stop_after_action: int | None = None) -> EpisodeSummary:
     """Simulates the scenario's episode until the tray is empty or a budget runs out.
 
     Args:
@@ -98,6 +105,11 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
         record_replay: Whether to record the Meshcat replay into replay.html.
         show_progress: Whether to print one line per action to stderr.
         cache_dir: Cache of the generated scrap meshes.
+        watch: Called as ``watch(setup, context)`` after each step of the loop (every
+            ``sleep.check_interval`` of simulated time); it must only read the context, so that
+            the episode is the one it would be without it (scrapsort/trace.py).
+        stop_after_action: End the episode once the action of this index (0-based) has its
+            record, with the end reason STOPPED_AFTER_ACTION.
 
     Returns:
         The summary written to summary.json.
@@ -144,6 +156,8 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
                 spin_limiter.Apply(context)
                 if sleeper is not None:
                     sleeper.Update(context)
+                if watch is not None:
+                    watch(setup, context)
             state = setup.planner.GetPlannerState(planner_context)
             for record in state.records[written:]:
                 entry = dataclasses.asdict(record)
@@ -159,6 +173,9 @@ def RunEpisode(scenario: Scenario, out_dir: pathlib.Path, *, record_replay: bool
             clears_told = len(state.clears)
             if state.mode == Mode.DONE:
                 end_reason = state.done_reason
+                break
+            if stop_after_action is not None and written > stop_after_action:
+                end_reason = STOPPED_AFTER_ACTION
                 break
             # The planner ends the episode at its time budget (recording a cut-short action as
             # a timeout); this is only a backstop.
