@@ -42,6 +42,11 @@ def test_run_folder_holds_journal_summary_and_replay(short_episode):
     sorted_records = [r for r in records if r["outcome"] == "sorted_correctly"]
     assert len(sorted_records) == 3
     assert all(r["peak_finger_contact_force"] > 0 for r in sorted_records)
+    for record in sorted_records:  # Pinched when the pads closed, held at the lift's top,
+        assert record["pieces_pinched_at_close"] == record["pieces_lifted"]
+        # within a piece's half length of the line through the pads' centres.
+        assert set(record["offset_across_pads_at_lift"]) == set(record["pieces_lifted"])
+        assert all(0.0 <= d < 0.03 for d in record["offset_across_pads_at_lift"].values())
     saved = json.loads((out / "summary.json").read_text())
     for key in ("actions", "grasps", "pushes", "pieces_total", "pieces_sorted_correctly",
                 "pieces_in_wrong_bin", "pieces_left", "sim_time_s", "wall_time_s",
