@@ -110,24 +110,65 @@ def FingerContactForces(contact_results: ContactResults, finger_geometries,
 def PinchedBodies(contact_results: ContactResults, finger_geometry_bodies: dict,
                   geometry_bodies: dict, closing_axis_W: np.ndarray, minimum_force: float,
                   minimum_cosine: float) -> set[int]:
-    """The bodies of ``geometry_bodies`` (geometry id -> body index) squeezed between the
-    fingers: each finger presses on the body with at least ``minimum_force``, N, within
-    acos(``minimum_cosine``) of the pads' closing axis (``closing_axis_W``, unit). A pad
-    resting on a piece from above, as when the closing pads have pushed it out from between
-    them, presses across that axis. ``finger_geometry_bodies`` maps each finger geometry to
-    its finger's body index."""
+    """The bodies of ``geometry_bodies`` squeezed between the fingers (SqueezedBodies) in the
+    plant's contact results."""
+    return SqueezedBodies(_ContactForces(contact_results), finger_geometry_bodies,
+                          geometry_bodies, closing_axis_W, minimum_force, minimum_cosine)
+
+
+def SqueezedBodies(contacts, finger_geometry_bodies: dict, geometry_bodies: dict,
+                   closing_axis_W: np.ndarray, minimum_force: float,
+                   minimum_cosine: float) -> set[int]:
+    """Of ``contacts`` ((geometry id, geometry id), force on the first, world frame), the
+    bodies of ``geometry_bodies`` (geometry id -> body index) squeezed between the fingers:
+    one that each finger presses on with at least ``minimum_force``, N, within
+    acos(``minimum_cosine``) of the pads' closing axis (``closing_axis_W``, unit), or the
+    bodies of the shortest chain of them pressed together with at least ``minimum_force``
+    whose ends the two fingers press on so (two pieces side by side between the pads; not a
+    neighbour that a pinched piece presses on from the side). A pad resting on a piece from
+    above, as when the closing pads have pushed it out from between them, presses across
+    the axis; a piece lying on a pinched one presses on it with its weight, well under the
+    grip. ``finger_geometry_bodies`` maps each finger geometry to its finger's body index."""
     touched_by: dict[int, set[int]] = {}
-    for ids, F_W in _ContactForces(contact_results):
-        fingers = {finger_geometry_bodies[g] for g in ids if g in finger_geometry_bodies}
+    pressed_together: dict[int, set[int]] = {}
+    for ids, F_W in contacts:
         force = float(np.linalg.norm(F_W))
-        if (not fingers or force < minimum_force
-                or abs(float(np.dot(F_W, closing_axis_W))) < minimum_cosine * force):
+        if force < minimum_force:
             continue
-        for geometry in ids:
-            if geometry in geometry_bodies:
-                touched_by.setdefault(geometry_bodies[geometry], set()).update(fingers)
-    fingers = set(finger_geometry_bodies.values())
-    return {body for body, touching in touched_by.items() if touching == fingers}
+        fingers = {finger_geometry_bodies[g] for g in ids if g in finger_geometry_bodies}
+        bodies = [geometry_bodies[g] for g in ids if g in geometry_bodies]
+        if not fingers and len(bodies) == 2:
+            a, b = bodies
+            pressed_together.setdefault(a, set()).add(b)
+            pressed_together.setdefault(b, set()).add(a)
+        elif fingers and abs(float(np.dot(F_W, closing_axis_W))) >= minimum_cosine * force:
+            for body in bodies:
+                touched_by.setdefault(body, set()).update(fingers)
+    fingers = sorted(set(finger_geometry_bodies.values()))
+    if len(fingers) != 2:
+        return set()
+    left, right = ({body for body, touching in touched_by.items() if finger in touching}
+                   for finger in fingers)
+    from_left, from_right = (_Hops(ends, pressed_together) for ends in (left, right))
+    chains = {body: from_left[body] + from_right[body]
+              for body in from_left.keys() & from_right.keys()}
+    shortest = min(chains.values(), default=None)
+    return {body for body, hops in chains.items() if hops == shortest}
+
+
+def _Hops(starts: set[int], neighbours: dict[int, set[int]]) -> dict[int, int]:
+    """Each body's fewest steps from one of ``starts`` over ``neighbours`` (breadth first)."""
+    hops = dict.fromkeys(starts, 0)
+    frontier = list(starts)
+    while frontier:
+        following = []
+        for body in frontier:
+            for neighbour in neighbours.get(body, ()):
+                if neighbour not in hops:
+                    hops[neighbour] = hops[body] + 1
+                    following.append(neighbour)
+        frontier = following
+    return hops
 
 
 @dataclasses.dataclass(frozen=True)

@@ -180,6 +180,8 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
     if cause in ("wrong_bin", "multi_pick"):
         assert record["finger_force_at_lift"] > 1.0
         assert record["slip_during_transport"] < 0.01
+    if cause == "multi_pick":  # Squeezed side by side between the pads.
+        assert record["pieces_pinched_at_close"] == ["scrap_000", "scrap_001"]
     if cause == "wrong_bin":  # Pinched 1 cm off its middle, across it.
         assert 0.008 < record["offset_across_pads_at_lift"]["scrap_000"] < 0.012
 

@@ -10,7 +10,7 @@ from pydrake.systems.sensors import CameraInfo
 from perception.camera_geometry import CameraModel
 from perception.detections import BoundingBox, Detection
 from planning.actions import GraspAction, Outcome, PushAction
-from planning.judge import JudgeAction, Region, TrackedPiece, WorkspaceRegions
+from planning.judge import JudgeAction, Region, SqueezedBodies, TrackedPiece, WorkspaceRegions
 from planning.motion import ClosingAxisAngle, MotionBuilder, TopDownGripperPose
 from planning.policies.base import Observation, WorkspaceBounds
 from planning.policies.oracle import (
@@ -235,3 +235,31 @@ def test_oracle_sweeps_a_cluster_out_of_a_corner_without_touching_the_walls():
     length = MotionConfig().push_length
     assert PointsInRectangle(pieces_xy, (start + end) / 2, push.theta,
                              length / 2 + BRUSH_HALF_THICKNESS, BRUSH_HALF_WIDTH).any()
+
+
+# Finger geometries 1 (left finger, body 10) and 2 (right, body 11); pieces' geometries 5, 6
+# and 7 (bodies 20, 21 and 22); the pads close along world y.
+FINGERS = {1: 10, 2: 11}
+PIECE_GEOMETRIES = {5: 20, 6: 21, 7: 22}
+Y = np.array([0.0, 1.0, 0.0])
+
+
+def _Squeezed(contacts):
+    return SqueezedBodies([(ids, np.array(force, float)) for ids, force in contacts],
+                          FINGERS, PIECE_GEOMETRIES, Y, minimum_force=1.0, minimum_cosine=0.5)
+
+
+def test_squeezed_bodies_are_those_the_pads_press_between_them():
+    # One piece pressed by both pads along their axis; a neighbour pressed from the side.
+    assert _Squeezed([((1, 5), (0, -30, 0)), ((5, 2), (0, -30, 0)),
+                      ((5, 6), (0, 3, 0))]) == {20}
+    # Two pieces side by side, each pressed by one pad and together: both.
+    assert _Squeezed([((1, 5), (0, -30, 0)), ((6, 2), (0, -30, 0)),
+                      ((5, 6), (0, -30, 0))]) == {20, 21}
+    # Apart (only resting on each other with their weight): neither.
+    assert _Squeezed([((1, 5), (0, -30, 0)), ((6, 2), (0, -30, 0)),
+                      ((5, 6), (0, 0, 0.2))]) == set()
+    # Both pads pressing down on a piece from above (pushed out from between them): none,
+    # and no more does a piece one pad alone presses on.
+    assert _Squeezed([((1, 5), (0, 3, -20)), ((2, 5), (0, -3, -20))]) == set()
+    assert _Squeezed([((1, 7), (0, -30, 0))]) == set()
