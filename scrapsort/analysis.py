@@ -12,7 +12,7 @@ import pathlib
 
 from planning.actions import FAILURE_CAUSES
 from planning.bin_check import BACK_TO_TRAY
-from scrapsort.campaign import CAMPAIGN_FILE_NAME, ERROR_FILE_NAME, SUMMARY_FILE_NAME
+from scrapsort.campaign import ERROR_FILE_NAME, SUMMARY_FILE_NAME, ReadCampaignDescription
 from scrapsort.errors import UserInputError
 
 # Bins of the grasp confidence for the calibration table and plot.
@@ -55,13 +55,7 @@ class EpisodeData:
 def LoadCampaign(campaign_dir: pathlib.Path) -> tuple[dict, list[EpisodeData]]:
     """The campaign's description and every episode that finished (done or failed)."""
     campaign_dir = pathlib.Path(campaign_dir)
-    path = campaign_dir / CAMPAIGN_FILE_NAME
-    if not path.is_file():
-        raise UserInputError(f"{campaign_dir}: no {CAMPAIGN_FILE_NAME} (not a campaign folder)")
-    try:
-        description = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise UserInputError(f"{path}: corrupt campaign file ({error})") from None
+    description = ReadCampaignDescription(campaign_dir)
     episodes = []
     for seed in description["seeds"]:
         folder = campaign_dir / "episodes" / f"seed_{seed:06d}"

@@ -124,6 +124,18 @@ def ParseSeeds(seeds: str | None, episodes: int | None) -> list[int]:
     return chosen
 
 
+def ReadCampaignDescription(campaign_dir: pathlib.Path) -> dict:
+    """campaign.json of a campaign folder (scenario, overrides, seeds, policy, replay)."""
+    campaign_dir = pathlib.Path(campaign_dir)
+    path = campaign_dir / CAMPAIGN_FILE_NAME
+    if not path.is_file():
+        raise UserInputError(f"{campaign_dir}: no {CAMPAIGN_FILE_NAME} (not a campaign folder)")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise UserInputError(f"{path}: corrupt campaign file ({error})") from None
+
+
 def _CheckOrWriteCampaignFile(campaign_dir: pathlib.Path, description: dict) -> None:
     path = campaign_dir / CAMPAIGN_FILE_NAME
     if path.exists():

@@ -27,7 +27,12 @@ from models.robot import TCP_FRAME_NAME
 from planning.judge import FingerContactForces
 from planning.planner import Mode
 from scrapsort.atomic_files import OpenAtomically, WriteCsvAtomically
-from scrapsort.campaign import CAMPAIGN_FILE_NAME, EpisodeFolder, EpisodeTask, MergedOverrides
+from scrapsort.campaign import (
+    EpisodeFolder,
+    EpisodeTask,
+    MergedOverrides,
+    ReadCampaignDescription,
+)
 from scrapsort.errors import UserInputError
 from scrapsort.scenario import LoadScenario, Scenario
 
@@ -135,13 +140,7 @@ def CampaignSource(campaign_dir: pathlib.Path, seed: int, action_index: int) -> 
     """The scenario of a campaign's episode (campaign.json's scenario, overrides and policy,
     with the seed), and that episode's record of the action, if it has one."""
     campaign_dir = pathlib.Path(campaign_dir)
-    path = campaign_dir / CAMPAIGN_FILE_NAME
-    if not path.is_file():
-        raise UserInputError(f"{campaign_dir}: no {CAMPAIGN_FILE_NAME} (not a campaign folder)")
-    try:
-        description = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise UserInputError(f"{path}: corrupt campaign file ({error})") from None
+    description = ReadCampaignDescription(campaign_dir)
     if seed not in description["seeds"]:
         raise UserInputError(f"{campaign_dir}: seed {seed} is not one of the campaign's")
     task = EpisodeTask(scenario=description["scenario"], overrides=description["overrides"],
