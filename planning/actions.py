@@ -115,6 +115,10 @@ class ActionRecord:
     # line through the pads' centres, across the pads (the horizontal lever arm of its weight
     # about that line), m.
     offset_across_pads_at_lift: dict[str, float] = dataclasses.field(default_factory=dict)
+    # ... and how far down the approach axis from the pads' centres (positive towards the
+    # fingertips, which reach planning.primitives.FINGERTIP_BEYOND_TCP, 18 mm), m: a piece
+    # held at the tips can slide off them.
+    depth_down_pads_at_lift: dict[str, float] = dataclasses.field(default_factory=dict)
     # Largest displacement of a held piece relative to the fingers between the top of the lift
     # and the release, m (grasps): slip in transport.
     slip_during_transport: float | None = None

@@ -529,6 +529,8 @@ class Planner(LeafSystem):
             finger_force_at_lift=_Rounded(state.force_at_lift, 3),
             offset_across_pads_at_lift=_OffsetsAcrossPads(state.X_FPieces_lift,
                                                           self._piece_names),
+            depth_down_pads_at_lift=_DepthsDownPads(state.X_FPieces_lift,
+                                                    self._piece_names, self._X_BT),
             slip_during_transport=_Rounded(state.slip),
             neighbour_contact_force=round(neighbour_force, 3),
             pieces_disturbed=[name for name in judgement.pieces_moved if name not in carried],
@@ -607,6 +609,15 @@ def _OffsetsAcrossPads(X_FPieces: tuple[tuple[int, RigidTransform], ...],
     |x_F| of its pose in the left finger's frame F (the pads close along y_F, their centres
     at x_F = 0; a piece's body origin is its centre of mass, models/scrap/body.py)."""
     return {names[body]: round(abs(float(X_FP.translation()[0])), 5)
+            for body, X_FP in X_FPieces}
+
+
+def _DepthsDownPads(X_FPieces: tuple[tuple[int, RigidTransform], ...],
+                    names: dict[int, str], X_BT: RigidTransform) -> dict[str, float]:
+    """Each piece's distance down the approach axis from the pads' centres (the tcp T), m:
+    z of its pose in the left finger's frame F less the tcp's z in the gripper base B (the
+    finger moves along y_B only, so F and B share their z axis and its origin)."""
+    return {names[body]: round(float(X_FP.translation()[2] - X_BT.translation()[2]), 5)
             for body, X_FP in X_FPieces}
 
 

@@ -47,6 +47,7 @@ def test_run_folder_holds_journal_summary_and_replay(short_episode):
         # within a piece's half length of the line through the pads' centres.
         assert set(record["offset_across_pads_at_lift"]) == set(record["pieces_lifted"])
         assert all(0.0 <= d < 0.03 for d in record["offset_across_pads_at_lift"].values())
+        assert set(record["depth_down_pads_at_lift"]) == set(record["pieces_lifted"])
     saved = json.loads((out / "summary.json").read_text())
     for key in ("actions", "grasps", "pushes", "pieces_total", "pieces_sorted_correctly",
                 "pieces_in_wrong_bin", "pieces_left", "sim_time_s", "wall_time_s",

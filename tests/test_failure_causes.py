@@ -184,6 +184,9 @@ def test_scripted_scene_causes_its_failure(cause, tmp_path):
         assert record["pieces_pinched_at_close"] == ["scrap_000", "scrap_001"]
     if cause == "wrong_bin":  # Pinched 1 cm off its middle, across it.
         assert 0.008 < record["offset_across_pads_at_lift"]["scrap_000"] < 0.012
+        # Lying on the floor, it is held by the pads' lower part: its centre of mass under
+        # their centres, above the fingertips (18 mm under them).
+        assert 0.010 < record["depth_down_pads_at_lift"]["scrap_000"] < 0.018
 
 
 @pytest.mark.parametrize("x, theta, cause", [
