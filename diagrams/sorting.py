@@ -65,6 +65,10 @@ class SortingSetup:
     camera: CameraModel
     # The controller's own plant of the arm; differential IK refers to it.
     control_plant: MultibodyPlant
+    # Geometry id -> body index of the fingers' and the pieces' collision geometries, as the
+    # planner reads contacts with them.
+    finger_geometry_bodies: dict
+    piece_geometry_bodies: dict
 
 
 def MakePolicy(scenario: Scenario) -> Policy:
@@ -241,7 +245,9 @@ def MakeSortingDiagram(scenario: Scenario, meshcat: Meshcat | None = None, *,
     diagram.set_name("sorting")
     return SortingSetup(diagram=diagram, station=station, plant=plant, planner=planner,
                         pieces=pieces, tracked_pieces=tracked, camera=camera,
-                        control_plant=control_plant)
+                        control_plant=control_plant,
+                        finger_geometry_bodies=finger_geometry_bodies,
+                        piece_geometry_bodies=piece_geometry_bodies)
 
 
 def SetSortingInitialState(setup: SortingSetup, context: Context, scenario: Scenario) -> None:

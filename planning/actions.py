@@ -168,3 +168,11 @@ class GripperClear:
     pieces: list[str]  # On the gripper when the clear began.
     pieces_into_bins: dict[str, str]  # Piece name -> bin it ended in.
     still_held: list[str]  # Still on the gripper when the arm was home again.
+
+
+def FailedGrasps(records: tuple[ActionRecord, ...]) -> tuple[tuple[int, float, float, float], ...]:
+    """(action index, x, y, theta) of each grasp among ``records`` that sorted nothing."""
+    return tuple((record.index, record.parameters["x"], record.parameters["y"],
+                  record.parameters["theta"]) for record in records
+                 if record.action_type == "grasp"
+                 and record.outcome != Outcome.SORTED_CORRECTLY.value)

@@ -21,9 +21,9 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
 from planning.actions import (
-    CLUTTER_RADIUS,
     Action,
     ActionRecord,
+    FailedGrasps,
     GraspAction,
     GripperClear,
     Outcome,
@@ -58,6 +58,13 @@ from planning.primitives import (
     PlanReleaseRetry,
     PlanReturnToTray,
     PrimitiveGeometry,
+)
+from planning.record_fields import (
+    ActionParameters,
+    Clutter,
+    DepthsDownPads,
+    OffsetsAcrossPads,
+    Rounded,
 )
 from scrapsort.scenario import EpisodeConfig
 
@@ -514,24 +521,24 @@ class Planner(LeafSystem):
             start_time=round(state.action_start_time, 4),
             end_time=round(time, 4),
             action_type=action_type,
-            parameters=_ActionParameters(action),
+            parameters=ActionParameters(action),
             confidence=float(action.confidence),
             outcome=judgement.outcome.value,
             failure_cause=judgement.failure_cause,
             peak_finger_contact_force=round(state.peak_force, 3),
-            width_at_close=_Rounded(state.width_at_close),
+            width_at_close=Rounded(state.width_at_close),
             pieces_pinched_at_close=list(state.pinched_at_close),
-            width_after_lift=_Rounded(state.width_after_lift),
+            width_after_lift=Rounded(state.width_after_lift),
             pieces_moved=judgement.pieces_moved,
             pieces_into_bins=judgement.pieces_into_bins,
             pieces_out_of_workspace=judgement.pieces_out_of_workspace,
-            **_Clutter(action, state.positions_before, state.locations_before),
-            finger_force_at_lift=_Rounded(state.force_at_lift, 3),
-            offset_across_pads_at_lift=_OffsetsAcrossPads(state.X_FPieces_lift,
-                                                          self._piece_names),
-            depth_down_pads_at_lift=_DepthsDownPads(state.X_FPieces_lift,
-                                                    self._piece_names, self._X_BT),
-            slip_during_transport=_Rounded(state.slip),
+            **Clutter(action, state.positions_before, state.locations_before),
+            finger_force_at_lift=Rounded(state.force_at_lift, 3),
+            offset_across_pads_at_lift=OffsetsAcrossPads(state.X_FPieces_lift,
+                                                         self._piece_names),
+            depth_down_pads_at_lift=DepthsDownPads(state.X_FPieces_lift,
+                                                   self._piece_names, self._X_BT),
+            slip_during_transport=Rounded(state.slip),
             neighbour_contact_force=round(neighbour_force, 3),
             pieces_disturbed=[name for name in judgement.pieces_moved if name not in carried],
             pieces_lifted=sorted(state.held_after_lift),
@@ -564,14 +571,6 @@ class Planner(LeafSystem):
         )
 
 
-def FailedGrasps(records: tuple[ActionRecord, ...]) -> tuple[tuple[int, float, float, float], ...]:
-    """(action index, x, y, theta) of each grasp among ``records`` that sorted nothing."""
-    return tuple((record.index, record.parameters["x"], record.parameters["y"],
-                  record.parameters["theta"]) for record in records
-                 if record.action_type == "grasp"
-                 and record.outcome != Outcome.SORTED_CORRECTLY.value)
-
-
 def _SettleAfter(plan: MotionPlan, time: float) -> dict:
     """The state's changes when a plan has run out: settle, holding where it ended."""
     return {"mode": Mode.SETTLING, "mode_start_time": time, "minimum_wait": MINIMUM_SETTLE_WAIT,
@@ -594,46 +593,3 @@ def _ClearDestination(records: tuple[ActionRecord, ...]
 
 def _ActionType(action: Action) -> str:
     return "grasp" if isinstance(action, GraspAction) else "push"
-
-
-def _Clutter(action: Action, positions: np.ndarray, locations) -> dict[str, int]:
-    in_tray = [p for p, location in zip(positions, locations, strict=True) if location == TRAY]
-    near = [p for p in in_tray
-            if np.hypot(p[0] - action.x, p[1] - action.y) <= CLUTTER_RADIUS]
-    return {"pieces_in_tray_before": len(in_tray), "pieces_near_action": len(near)}
-
-
-def _OffsetsAcrossPads(X_FPieces: tuple[tuple[int, RigidTransform], ...],
-                       names: dict[int, str]) -> dict[str, float]:
-    """Each piece's distance from the line through the pads' centres, across the pads, m:
-    |x_F| of its pose in the left finger's frame F (the pads close along y_F, their centres
-    at x_F = 0; a piece's body origin is its centre of mass, models/scrap/body.py)."""
-    return {names[body]: round(abs(float(X_FP.translation()[0])), 5)
-            for body, X_FP in X_FPieces}
-
-
-def _DepthsDownPads(X_FPieces: tuple[tuple[int, RigidTransform], ...],
-                    names: dict[int, str], X_BT: RigidTransform) -> dict[str, float]:
-    """Each piece's distance down the approach axis from the pads' centres (the tcp T), m:
-    z of its pose in the left finger's frame F less the tcp's z in the gripper base B (the
-    finger moves along y_B only, so F and B share their z axis and its origin)."""
-    return {names[body]: round(float(X_FP.translation()[2] - X_BT.translation()[2]), 5)
-            for body, X_FP in X_FPieces}
-
-
-def _Rounded(value: float | None, digits: int = 5) -> float | None:
-    return None if value is None else round(float(value), digits)
-
-
-def _ActionParameters(action: Action) -> dict:
-    parameters = {"x": round(action.x, 5), "y": round(action.y, 5),
-                  "theta": round(action.theta, 5)}
-    if isinstance(action, GraspAction):
-        parameters["target_bin"] = action.target_bin
-        if action.opening is not None:
-            parameters["opening"] = round(action.opening, 5)
-        if action.class_score is not None:
-            parameters["class_score"] = round(action.class_score, 4)
-        if action.fingertip_height is not None:
-            parameters["fingertip_height"] = round(action.fingertip_height, 5)
-    return parameters

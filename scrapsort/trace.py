@@ -21,7 +21,6 @@ import pathlib
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.tree import BodyIndex
 
 from models.robot import TCP_FRAME_NAME
 from planning.judge import FingerContactForces
@@ -77,15 +76,7 @@ class ActionTracer:
         tcp = plant.GetFrameByName(TCP_FRAME_NAME, gripper)
         self._tcp_body = int(tcp.body().index())
         self._X_BT = tcp.GetFixedPoseInBodyFrame()
-        fingers = [plant.GetBodyByName(name, gripper)
-                   for name in ("left_finger", "right_finger")]
-        self._finger_geometries = {geometry for finger in fingers
-                                   for geometry in plant.GetCollisionGeometriesForBody(finger)}
         self._pieces = [(piece.name, piece.body_index) for piece in setup.tracked_pieces]
-        self._piece_geometries = {
-            geometry: piece.body_index for piece in setup.tracked_pieces
-            for geometry in plant.GetCollisionGeometriesForBody(
-                plant.get_body(BodyIndex(piece.body_index)))}
         self._ready = True
 
     def __call__(self, setup, context) -> None:
@@ -102,7 +93,7 @@ class ActionTracer:
         velocities = station.GetOutputPort("body_spatial_velocities").Eval(station_context)
         forces = FingerContactForces(
             station.GetOutputPort("contact_results").Eval(station_context),
-            self._finger_geometries, self._piece_geometries)
+            setup.finger_geometry_bodies, setup.piece_geometry_bodies)
         opening = float(station.GetOutputPort("gripper.width").Eval(station_context)[0])
         time = context.get_time()
         phase = "+".join(name for name, (start, end) in state.plan.phases.items()

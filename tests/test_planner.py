@@ -8,11 +8,11 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.analysis import Simulator
 
-from planning.actions import ActionRecord, GraspAction
+from planning.actions import ActionRecord, FailedGrasps, GraspAction
 from planning.bin_check import BACK_TO_TRAY
 from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.motion import TopDownGripperPose
-from planning.planner import ARM_STUCK_ERROR, FailedGrasps, Mode, Planner, _ClearDestination
+from planning.planner import ARM_STUCK_ERROR, Mode, Planner, _ClearDestination
 from planning.primitives import (
     FINGERTIP_BEYOND_TCP,
     PlanClearGripper,
