@@ -219,6 +219,14 @@ class PushGraspConfig:
     # 2026-12-24: over the ten Sec. VI-D piles it sorted 171 pieces with 16 in a wrong bin in
     # 220 actions, against 165, 22 and 208 with none (README, Sec. VI-D).
     prefer_class_score: float = 0.95
+    # Of the grasps left, prefer those whose pads close over no detection lying within this
+    # distance of a detection of another class, m (grasp_mask.ApartFromOtherClassMask); 0
+    # prefers none. A neighbour touching the grasped piece beside the pads, or partly under
+    # it, goes up with it, and one of the other class goes into the wrong bin: 4 of the 4
+    # pieces in a wrong bin on the Sec. VI-D seeds 0-4 of 2026-12-24 came from such mixed
+    # multi-picks. Taken after the class score's preference; with no such grasp, the best of
+    # the others.
+    other_class_clearance: float = 0.0
     # Take only grasps whose pads close over one detected piece (grasp_mask.SinglePieceMask):
     # a multi-pick of mixed classes sorts one of them wrongly. With none left, push.
     single_piece_grasps: bool = True

@@ -70,7 +70,7 @@ def ValidateScenario(scenario: Scenario) -> None:
                              "positive")
     for name in ("failed_grasp_exclusion_radius", "failed_grasp_exclusion_angle",
                  "minimum_grip_chord", "recent_failure_radius", "centred_grip_reach",
-                 "inner_grip_margin", "balanced_grip_reach"):
+                 "inner_grip_margin", "balanced_grip_reach", "other_class_clearance"):
         if not getattr(scenario.episode.push_grasp, name) >= 0.0:
             raise UserInputError(f"episode.push_grasp.{name} must be 0 (none) or positive")
     check = scenario.episode.bin_check

@@ -19,12 +19,14 @@ from gn_scenes import (
 from planning.actions import GraspAction, PushAction
 from planning.gn.config import CONFIGS
 from planning.gn.grasp_mask import (
+    ApartFromOtherClassMask,
     BalancedGripMask,
     CentredGripMask,
     ClosingRegionKernel,
     ExclusionMask,
     InnerGripMask,
     InstanceClosedOver,
+    InstancesNearOtherClass,
     SinglePieceMask,
     SureClassMask,
     TopClosedOver,
@@ -445,3 +447,45 @@ def test_inner_grip_mask_wants_the_grasps_middle_inside_the_piece_by_the_margin(
     middle = heightmap.PixelsToWorld(*np.round(heightmap.WorldToPixels([center]).T)
                                      .astype(int))[0]
     assert np.linalg.norm(Grasp(0.002) - middle) < 1e-6  # The inner one.
+
+
+# A CuAl piece touching the Cu piece's +u end, in line with it.
+CUAL_AT_CU_END = (333, 236, 366, 243, "CuAl")
+
+
+def test_instances_near_another_class_are_those_within_the_clearance():
+    def Near(rectangles, clearance):
+        heightmap = HeightmapFromObservation(SceneObservation(rectangles), CLASSES, size=224,
+                                             pixel_size=0.002)
+        return InstancesNearOtherClass(heightmap, clearance)
+
+    assert Near([CU_PIECE, CUAL_AT_CU_END], 0.004) == [0, 1]  # Touching: both.
+    # 8 pixels (about 10 mm) apart: near within 14 mm, not within 4.
+    apart = (341, 236, 374, 243, "CuAl")
+    assert Near([CU_PIECE, apart], 0.004) == []
+    assert Near([CU_PIECE, apart], 0.014) == [0, 1]
+    # Of one class, touching pieces are not near another class; the far CuAl piece neither.
+    assert Near([CU_PIECE, (333, 236, 366, 243, "Cu"), CUAL_PIECE], 0.004) == []
+
+
+def test_alg2_prefers_a_piece_apart_from_the_other_class():
+    cu, cual = RectangleCenter(*CU_PIECE[:4]), RectangleCenter(*CUAL_PIECE[:4])
+    observation = SceneObservation([CU_PIECE, CUAL_PIECE, CUAL_AT_CU_END])
+    heightmap = HeightmapFromObservation(observation, CLASSES, size=224, pixel_size=0.002)
+    row, column = np.round(heightmap.WorldToPixels(cu)[0]).astype(int)
+    angles = np.array([np.pi / 2])  # Across the Cu piece.
+    # The pads close over the Cu piece alone, but it touches the CuAl piece at its end.
+    assert SinglePieceMask(heightmap, angles, 0.08)[0, row, column]
+    assert not ApartFromOtherClassMask(heightmap, angles, 0.08, 0.004)[0, row, column]
+
+    def Grasp(**config):
+        policy = PushGraspPolicy(TwoPeaks(0.95, cu, theta=np.pi / 2),
+                                 PushGraspConfig(**config), MotionConfig())
+        grasp = policy(observation, np.random.default_rng(0))
+        assert isinstance(grasp, GraspAction)
+        return grasp
+
+    assert Grasp().target_bin == "Cu"  # Off by default: the network's best.
+    apart = Grasp(other_class_clearance=0.004)
+    assert apart.target_bin == "CuAl"
+    assert np.hypot(apart.x - cual[0], apart.y - cual[1]) < TINY.pixel_size

@@ -27,6 +27,8 @@ allowed:
   the pad's face.)
 - SureClassMask: the pads close over no detection the detector scored under a threshold:
   its score is its confidence in the class, which names the bin.
+- ApartFromOtherClassMask: the pads close over no detection lying within a clearance of a
+  detection of another class, which would go up with it and into the wrong bin.
 - WideGripMask: the piece's silhouette is at least a given width across where the pads'
   middles meet, meant to keep them from pinching a wire or an edge, which they hold weakly.
 - CentredGripMask: the piece lies on the closing axis near the grasp's middle, so that both
@@ -285,11 +287,53 @@ def SureClassMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
     class it names, so the pieces it is unsure of, and the masks it merged over two pieces,
     are left for a later look (score probe: README, Sec. VI-D)."""
     unsure = [index for index, score in enumerate(scores) if score < minimum_score]
-    if not unsure:
+    return _ClosesOverNoneOf(heightmap, angles, opening, unsure)
+
+
+def ApartFromOtherClassMask(heightmap: Heightmap, angles: np.ndarray, opening: float,
+                            clearance: float) -> np.ndarray:
+    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over no detection
+    (counted as SinglePieceMask counts them) that lies within ``clearance`` of a detection of
+    another class (InstancesNearOtherClass). The single-piece rule keeps other pieces out of
+    the region between the pads, but a neighbour touching the piece beside the pads, or
+    partly under it, goes up with it; a neighbour of the same class goes to the same bin, one
+    of the other class into the wrong one (the mixed multi-picks of the Sec. VI-D runs)."""
+    return _ClosesOverNoneOf(heightmap, angles, opening,
+                             InstancesNearOtherClass(heightmap, clearance))
+
+
+def InstancesNearOtherClass(heightmap: Heightmap, clearance: float) -> list[int]:
+    """The heightmap instances (detection indices) with a cell within ``clearance`` (m, in
+    the grid's cells, at least one) of a cell of a detection of another class. An instance's
+    class is the class channel holding most of its cells."""
+    indices = [int(index) for index in np.unique(heightmap.instances) if index >= 0]
+    if not indices or len(heightmap.classes) < 2:
+        return []
+    class_of = {index: int(np.argmax(heightmap.class_masks[:, heightmap.instances == index]
+                                     .sum(axis=1))) for index in indices}
+    cell_class = np.full(heightmap.instances.shape, -1, np.int32)
+    for index, channel in class_of.items():
+        cell_class[heightmap.instances == index] = channel
+    reach = max(int(np.ceil(clearance / heightmap.pixel_size)), 1)
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1))
+    near = []
+    for channel in set(class_of.values()):
+        others = ((cell_class >= 0) & (cell_class != channel)).astype(np.uint8)
+        around = cv2.dilate(others, disc).astype(bool)
+        near += [index for index in indices if class_of[index] == channel
+                 and around[heightmap.instances == index].any()]
+    return sorted(near)
+
+
+def _ClosesOverNoneOf(heightmap: Heightmap, angles: np.ndarray, opening: float,
+                      indices: Sequence[int]) -> np.ndarray:
+    """(R, S, S) bool: the pads, open by ``opening`` across angles[k], close over none of the
+    detections ``indices`` (counted as SinglePieceMask counts them)."""
+    if not len(indices):
         return np.ones((len(angles), heightmap.size, heightmap.size), bool)
-    instances = np.where(np.isin(heightmap.instances, unsure), heightmap.instances, -1)
-    only_unsure = dataclasses.replace(heightmap, instances=instances.astype(np.int32))
-    return PiecesClosedOver(only_unsure, angles, opening).counts == 0
+    instances = np.where(np.isin(heightmap.instances, indices), heightmap.instances, -1)
+    only = dataclasses.replace(heightmap, instances=instances.astype(np.int32))
+    return PiecesClosedOver(only, angles, opening).counts == 0
 
 
 def WideGripMask(heightmap: Heightmap, angles: np.ndarray, opening: float,

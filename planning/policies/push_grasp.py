@@ -24,8 +24,9 @@ on the unchanged scene is not repeated; (``single_piece_grasps``) the pads close
 exactly one detected piece; and (``clear_finger_landing``, off by default) the open fingers
 land on free floor, not on a piece. With none left, the policy pushes. Of the grasps left, it
 prefers (``prefer_class_score``, 0.95 by default) those over pieces the detector is sure of
-the class of, then (``inner_grip_margin``, off by default) those whose middle lies inside a
-piece, then
+the class of, then (``other_class_clearance``, off by default) those whose piece lies apart
+from every piece of the other class, then (``inner_grip_margin``, off by default) those whose
+middle lies inside a piece, then
 (``centred_grip_reach``) those whose piece lies on the closing axis near the middle, then
 (``balanced_grip_reach``, off by default) those whose closing axis passes near the piece's
 centroid, then (``minimum_grip_chord``) those where the piece is wide enough across the
@@ -40,6 +41,7 @@ import numpy as np
 from planning.actions import Action, GraspAction, PushAction
 from planning.gn.config import GraspNetworkConfig
 from planning.gn.grasp_mask import (
+    ApartFromOtherClassMask,
     BestAllowedGrasp,
     BestGraspLandingOnFloor,
     ClassClosedOver,
@@ -181,7 +183,8 @@ class PushGraspPolicy:
         ``clear_finger_landing``) lands its fingers on free floor; of those, the ones away from
         the grasps that failed in the last ``avoid_recent_failures`` actions, if any; of those
         the ones whose pads close over no detection scored under ``prefer_class_score``, if
-        any; of those
+        any; of those the ones whose pads close over no detection within
+        ``other_class_clearance`` of one of another class, if any; of those
         the ones whose middle lies ``inner_grip_margin`` inside a piece, if any; of those the
         ones whose piece lies on the axis within ``centred_grip_reach`` of the grasp's
         middle, if any; of those the ones whose axis passes within ``balanced_grip_reach`` of
@@ -226,6 +229,11 @@ class PushGraspPolicy:
                 config.prefer_class_score)
             if sure.any():
                 allowed = sure  # A preference: an unsure piece is still grasped last.
+        if config.other_class_clearance > 0.0:
+            apart = allowed & ApartFromOtherClassMask(
+                heightmap, angles, self._motion.pregrasp_opening, config.other_class_clearance)
+            if apart.any():
+                allowed = apart  # A preference: a piece in a mixed heap is still grasped.
         if config.inner_grip_margin > 0.0:
             inner = allowed & InnerGripMask(heightmap, angles, config.inner_grip_margin)
             if inner.any():
