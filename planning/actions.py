@@ -20,6 +20,9 @@ class GraspAction:
             bin; None where the policy saw no detection there or uses none.
         fingertip_height: How far above the tray floor the fingertips stop for the close, m;
             None: the motion config's ``fingertip_clearance`` (they skim the floor).
+        other_class_gap: How far the piece the pads close over lay, as the policy saw it,
+            from the nearest detection of another class, m (grasp_mask.GapsToOtherClass: 0
+            touching); None where the policy saw no such pair or uses no detections.
     """
 
     x: float
@@ -30,6 +33,7 @@ class GraspAction:
     opening: float | None = None
     class_score: float | None = None
     fingertip_height: float | None = None
+    other_class_gap: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)

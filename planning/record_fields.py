@@ -51,4 +51,6 @@ def ActionParameters(action: Action) -> dict:
             parameters["class_score"] = round(action.class_score, 4)
         if action.fingertip_height is not None:
             parameters["fingertip_height"] = round(action.fingertip_height, 5)
+        if action.other_class_gap is not None:
+            parameters["other_class_gap"] = round(action.other_class_gap, 4)
     return parameters

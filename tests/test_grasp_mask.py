@@ -24,6 +24,7 @@ from planning.gn.grasp_mask import (
     CentredGripMask,
     ClosingRegionKernel,
     ExclusionMask,
+    GapsToOtherClass,
     InnerGripMask,
     InstanceClosedOver,
     InstancesNearOtherClass,
@@ -454,16 +455,22 @@ CUAL_AT_CU_END = (333, 236, 366, 243, "CuAl")
 
 
 def test_instances_near_another_class_are_those_within_the_clearance():
+    def Heightmap(rectangles):
+        return HeightmapFromObservation(SceneObservation(rectangles), CLASSES, size=224,
+                                        pixel_size=0.002)
+
     def Near(rectangles, clearance):
-        heightmap = HeightmapFromObservation(SceneObservation(rectangles), CLASSES, size=224,
-                                             pixel_size=0.002)
-        return InstancesNearOtherClass(heightmap, clearance)
+        return InstancesNearOtherClass(Heightmap(rectangles), clearance)
 
     assert Near([CU_PIECE, CUAL_AT_CU_END], 0.004) == [0, 1]  # Touching: both.
-    # 8 pixels (about 10 mm) apart: near within 14 mm, not within 4.
+    assert GapsToOtherClass(Heightmap([CU_PIECE, CUAL_AT_CU_END])) == {0: 0.0, 1: 0.0}
+    # 8 camera pixels (about 10 mm) apart: near within 14 mm, not within 4.
     apart = (341, 236, 374, 243, "CuAl")
+    gaps = GapsToOtherClass(Heightmap([CU_PIECE, apart]))
+    assert gaps[0] == gaps[1] and 0.008 <= gaps[0] <= 0.011
     assert Near([CU_PIECE, apart], 0.004) == []
     assert Near([CU_PIECE, apart], 0.014) == [0, 1]
+    assert GapsToOtherClass(Heightmap([CU_PIECE])) == {}  # No other class in view.
     # Of one class, touching pieces are not near another class; the far CuAl piece neither.
     assert Near([CU_PIECE, (333, 236, 366, 243, "Cu"), CUAL_PIECE], 0.004) == []
 
@@ -485,7 +492,9 @@ def test_alg2_prefers_a_piece_apart_from_the_other_class():
         assert isinstance(grasp, GraspAction)
         return grasp
 
-    assert Grasp().target_bin == "Cu"  # Off by default: the network's best.
+    near = Grasp()
+    assert near.target_bin == "Cu"  # Off by default: the network's best.
+    assert near.other_class_gap == 0.0  # Recorded with the grasp: it touches the CuAl piece.
     apart = Grasp(other_class_clearance=0.004)
     assert apart.target_bin == "CuAl"
     assert np.hypot(apart.x - cual[0], apart.y - cual[1]) < TINY.pixel_size

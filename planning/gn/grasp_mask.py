@@ -303,26 +303,36 @@ def ApartFromOtherClassMask(heightmap: Heightmap, angles: np.ndarray, opening: f
 
 
 def InstancesNearOtherClass(heightmap: Heightmap, clearance: float) -> list[int]:
-    """The heightmap instances (detection indices) with a cell within ``clearance`` (m, in
-    the grid's cells, at least one) of a cell of a detection of another class. An instance's
-    class is the class channel holding most of its cells."""
+    """The heightmap instances (detection indices) whose gap to a detection of another class
+    (GapsToOtherClass) is at most ``clearance``, m, in increasing order."""
+    return sorted(index for index, gap in GapsToOtherClass(heightmap).items()
+                  if gap <= clearance + 1e-9)
+
+
+def GapsToOtherClass(heightmap: Heightmap) -> dict[int, float]:
+    """Each heightmap instance's gap to the nearest cell of a detection of another class, m:
+    the distance between the centres of its cell and that cell nearest each other, less one
+    cell (0 for cells side by side). An instance's class is the class channel holding most of
+    its cells; an instance with no other class in view is left out."""
     indices = [int(index) for index in np.unique(heightmap.instances) if index >= 0]
-    if not indices or len(heightmap.classes) < 2:
-        return []
     class_of = {index: int(np.argmax(heightmap.class_masks[:, heightmap.instances == index]
                                      .sum(axis=1))) for index in indices}
     cell_class = np.full(heightmap.instances.shape, -1, np.int32)
     for index, channel in class_of.items():
         cell_class[heightmap.instances == index] = channel
-    reach = max(int(np.ceil(clearance / heightmap.pixel_size)), 1)
-    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1, 2 * reach + 1))
-    near = []
+    gaps = {}
     for channel in set(class_of.values()):
-        others = ((cell_class >= 0) & (cell_class != channel)).astype(np.uint8)
-        around = cv2.dilate(others, disc).astype(bool)
-        near += [index for index in indices if class_of[index] == channel
-                 and around[heightmap.instances == index].any()]
-    return sorted(near)
+        others = (cell_class >= 0) & (cell_class != channel)
+        if not others.any():
+            continue
+        # Each cell's distance in cells to the nearest cell of another class.
+        distance = cv2.distanceTransform((~others).astype(np.uint8), cv2.DIST_L2,
+                                         cv2.DIST_MASK_PRECISE)
+        for index in indices:
+            if class_of[index] == channel:
+                nearest = float(distance[heightmap.instances == index].min())
+                gaps[index] = max(nearest - 1.0, 0.0) * heightmap.pixel_size
+    return gaps
 
 
 def _ClosesOverNoneOf(heightmap: Heightmap, angles: np.ndarray, opening: float,

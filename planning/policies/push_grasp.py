@@ -49,6 +49,7 @@ from planning.gn.grasp_mask import (
     FingerLandingMask,
     FittedOpening,
     FittedWallClearMask,
+    GapsToOtherClass,
     InnerGripMask,
     InstanceClosedOver,
     PiecesClosedOver,
@@ -136,7 +137,9 @@ class PushGraspPolicy:
                            opening=opening,
                            class_score=(None if closed_over is None else
                                         observation.detections[closed_over].score),
-                           fingertip_height=fingertip_height)
+                           fingertip_height=fingertip_height,
+                           other_class_gap=(None if closed_over is None else
+                                            GapsToOtherClass(heightmap).get(closed_over)))
 
     def Opening(self, heightmap: Heightmap, theta: float, row: int, column: int) -> float:
         """The pads' opening for the descent of a grasp at (row, column) across ``theta``:
