@@ -30,6 +30,11 @@ WIDTH_AT_CLOSE_BINS_MM = (0.0, 0.5, 6.0, 12.0, 20.0, 1000.0)
 # the lift (the largest of a record's offset_across_pads_at_lift), mm, [low, high): the
 # lever arm of the piece's weight about the line the pads hold it on.
 OFFSET_ACROSS_PADS_BINS_MM = (0.0, 5.0, 10.0, 15.0, 20.0, 1000.0)
+# Bins of how far the piece a grasp closed over lay from the nearest detection of another
+# class, as the policy saw it (its record's parameters' ``other_class_gap``), mm, [low, high):
+# the first is touching (0, or 0.8 mm between diagonal 2 mm cells). A neighbour of the other
+# class that goes up with the piece puts one of the two into a wrong bin.
+OTHER_CLASS_GAP_BINS_MM = (0.0, 1.0, 5.0, 10.0, 20.0, 1000.0)
 
 
 def _MillimetreLabels(edges: tuple[float, ...]) -> tuple[str, ...]:
@@ -40,6 +45,7 @@ def _MillimetreLabels(edges: tuple[float, ...]) -> tuple[str, ...]:
 
 WIDTH_AT_CLOSE_LABELS = _MillimetreLabels(WIDTH_AT_CLOSE_BINS_MM)
 OFFSET_ACROSS_PADS_LABELS = _MillimetreLabels(OFFSET_ACROSS_PADS_BINS_MM)
+OTHER_CLASS_GAP_LABELS = _MillimetreLabels(OTHER_CLASS_GAP_BINS_MM)
 SORTED = "sorted_correctly"
 
 
@@ -114,6 +120,31 @@ def _OffsetBin(record: dict) -> str:
     offsets = record.get("offset_across_pads_at_lift")
     return _MillimetreBin(max(offsets.values()) if offsets else None,
                           OFFSET_ACROSS_PADS_BINS_MM, OFFSET_ACROSS_PADS_LABELS)
+
+
+def _OtherClassGapBin(record: dict) -> str:
+    """The OTHER_CLASS_GAP_BINS_MM label of a grasp record's ``other_class_gap``; "?" when the
+    policy saw no other class (or the record is older than the field)."""
+    return _MillimetreBin(record["parameters"].get("other_class_gap"), OTHER_CLASS_GAP_BINS_MM,
+                          OTHER_CLASS_GAP_LABELS)
+
+
+def _OtherClassGapStats(finished) -> dict:
+    """The grasps by _OtherClassGapBin: their _GraspStats, and how many lifted pieces of two
+    classes (the records' ``pieces_lifted`` by summary.json's ``piece_classes``)."""
+    groups: dict[str, list[dict]] = {label: [] for label in [*OTHER_CLASS_GAP_LABELS, "?"]}
+    mixed = dict.fromkeys(groups, 0)
+    for episode in finished:
+        classes = episode.summary.get("piece_classes") or {}
+        for record in episode.records:
+            if record["action_type"] != "grasp":
+                continue
+            label = _OtherClassGapBin(record)
+            groups[label].append(record)
+            mixed[label] += len({classes.get(name)
+                                 for name in record.get("pieces_lifted", [])}) > 1
+    return {label: {**_GraspStats(grasps), "mixed_lifts": mixed[label]}
+            for label, grasps in groups.items() if grasps}
 
 
 def _EdgeBin(value: float | None, edges: tuple[float, ...], digits: str = "g") -> str:
@@ -277,6 +308,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
 
     causes_by_width = CausesBy(_WidthBin)
     causes_by_offset = CausesBy(_OffsetBin)
+    causes_by_gap = CausesBy(_OtherClassGapBin)
     calibration = []
     for low, high in zip(CONFIDENCE_BINS[:-1], CONFIDENCE_BINS[1:], strict=True):
         chosen = [r for r in grasps if low <= r["confidence"] < high]
@@ -318,6 +350,10 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         "grasp_failure_causes_by_offset_across_pads_at_lift": {
             label: causes_by_offset[label] for label in offset_labels
             if label in causes_by_offset},
+        "grasps_by_other_class_gap": _OtherClassGapStats(finished),
+        "grasp_failure_causes_by_other_class_gap": {
+            label: causes_by_gap[label] for label in [*OTHER_CLASS_GAP_LABELS, "?"]
+            if label in causes_by_gap},
         "grasp_failure_causes_by_confidence": CausesBy(ConfidenceBin),
         "grasps_by_class_score": {label: _GraspStats(by_score[label]) for label in
                                   sorted(by_score, key=lambda b: (b == "?", b))},

@@ -143,6 +143,8 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
                             "pad opening at closing"),
                            ("grasp_failure_causes_by_offset_across_pads_at_lift",
                             "held piece's offset across the pads at the lift's top"),
+                           ("grasp_failure_causes_by_other_class_gap",
+                            "gap to the nearest piece of another class, as seen"),
                            ("grasp_failure_causes_by_confidence", "grasp confidence"),
                            ("grasp_failure_causes_by_class_score",
                             "detector's score of the piece")):

@@ -210,18 +210,21 @@ def test_analysis_counts_what_the_returns_and_the_multi_picks_held(fixed_campaig
     folder = fixed_campaign / "episodes" / "seed_000002"
     (folder / "error.json").unlink()
 
-    def Grasp(index, outcome, lifted, checked, into=None):
-        return {**_Record(index, "grasp", outcome), "pieces_lifted": lifted,
-                "checked_bin": checked, "pieces_into_bins": into or {}}
+    def Grasp(index, outcome, lifted, checked, into=None, gap=None):
+        record = {**_Record(index, "grasp", outcome), "pieces_lifted": lifted,
+                  "checked_bin": checked, "pieces_into_bins": into or {}}
+        if gap is not None:
+            record["parameters"]["other_class_gap"] = gap
+        return record
 
     records = [
         Grasp(0, "returned_to_tray", ["a", "c"], "tray"),  # Two classes: a wrong piece saved.
         Grasp(1, "returned_to_tray", ["c"], "tray"),  # CuAl alone, aimed at Cu: saved too.
         Grasp(2, "returned_to_tray", ["a"], "tray"),  # The target's class only: for nothing.
         Grasp(3, "returned_to_tray", [], "tray"),  # Nothing held: for nothing.
-        Grasp(4, "multi_pick", ["a", "b"], "Cu", {"a": "Cu", "b": "Cu"}),
-        Grasp(5, "multi_pick", ["b", "d"], "Cu", {"b": "Cu", "d": "Cu"}),
-        Grasp(6, "sorted_correctly", ["b"], "Cu", {"b": "Cu"}),
+        Grasp(4, "multi_pick", ["a", "b"], "Cu", {"a": "Cu", "b": "Cu"}, gap=0.012),
+        Grasp(5, "multi_pick", ["b", "d"], "Cu", {"b": "Cu", "d": "Cu"}, gap=0.0),
+        Grasp(6, "sorted_correctly", ["b"], "Cu", {"b": "Cu"}, gap=0.0008),
     ]
     (folder / "summary.json").write_text(json.dumps({
         "actions": 7, "grasps": 7, "pushes": 0, "pieces_total": 4,
@@ -234,6 +237,18 @@ def test_analysis_counts_what_the_returns_and_the_multi_picks_held(fixed_campaig
                              "nothing": 1},
         "multi_picks_into_bins": {"one_class": 1, "mixed": 1},
         "grasps_unread": 5}
+    # The gaps the policy saw to the other class: the touching ones (0 and a diagonal 0.8
+    # mm) lifted the one mixed pair; the unseen ones ("?") hold the fixed campaign's five and
+    # this episode's first four, the first of them mixed.
+    analysis = Analyze(fixed_campaign)
+    gaps = analysis["grasps_by_other_class_gap"]
+    assert list(gaps) == ["0-1 mm", "10-20 mm", "?"]
+    assert gaps["0-1 mm"] == {"grasps": 2, "successes": 1, "success_rate": 0.5,
+                              "mixed_lifts": 1}
+    assert gaps["10-20 mm"]["mixed_lifts"] == 0 and gaps["?"]["grasps"] == 9
+    assert gaps["?"]["mixed_lifts"] == 1
+    causes = analysis["grasp_failure_causes_by_other_class_gap"]
+    assert list(causes) == ["0-1 mm", "10-20 mm", "?"] and causes["?"]["missed"] == 1
 
 
 def test_report_links_resolve_to_files(fixed_campaign, tmp_path):
