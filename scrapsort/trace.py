@@ -150,6 +150,24 @@ def CampaignSource(campaign_dir: pathlib.Path, seed: int, action_index: int) -> 
 _UNCOMPARED = ("snapshot",)
 
 
+def RecordsAgree(campaign_record: dict, record: dict) -> bool:
+    """Whether a re-run's record says what the campaign's did: every field both have is
+    equal (but the snapshot's file name), and so is every action parameter the campaign's
+    has. Records and their parameters gain fields over the sessions (a grasp's
+    ``other_class_gap`` since the thirteenth), which an older campaign's lack."""
+    for key, value in record.items():
+        if key in _UNCOMPARED or key not in campaign_record:
+            continue
+        old = campaign_record[key]
+        if key == "parameters":
+            if any(name not in value or value[name] != old_value
+                   for name, old_value in old.items()):
+                return False
+        elif old != value:
+            return False
+    return True
+
+
 def TraceAction(source: TraceSource, action_index: int, out_dir: pathlib.Path,
                 show_progress: bool = True) -> dict:
     """Runs the source's episode to the end of action ``action_index`` (0-based), tracing
@@ -178,9 +196,7 @@ def TraceAction(source: TraceSource, action_index: int, out_dir: pathlib.Path,
     result = {"action": action_index, "rows": len(tracer.rows), "record": record,
               "campaign_record_equal": None}
     if source.campaign_record is not None:
-        result["campaign_record_equal"] = all(
-            source.campaign_record.get(key) == value for key, value in record.items()
-            if key not in _UNCOMPARED and key in source.campaign_record)
+        result["campaign_record_equal"] = RecordsAgree(source.campaign_record, record)
     with OpenAtomically(out_dir / TRACE_SUMMARY_FILE, "w") as stream:
         stream.write(json.dumps(result, indent=2) + "\n")
     return result

@@ -11,6 +11,7 @@ from scrapsort.campaign import CAMPAIGN_FORMAT
 from scrapsort.cli import main
 from scrapsort.episode import RunEpisode
 from scrapsort.scenario import LoadScenario
+from scrapsort.trace import RecordsAgree
 
 # The scripted scene whose piece slips out of the pads in the lift, two actions long: the
 # same grasp twice (the second closes on the piece wherever the first left it).
@@ -72,3 +73,14 @@ def test_trace_refuses_impossible_requests(campaign, tmp_path, capsys):
         error = capsys.readouterr().err
         assert error.count("\n") == 1 and error.startswith("scrapsort: error: "), error
     assert not (tmp_path / "trace").exists()  # Nothing was run.
+
+
+def test_a_record_agrees_with_an_older_campaigns_on_the_fields_both_have():
+    old = {"index": 2, "outcome": "sorted_correctly", "snapshot": "snapshots/action_002.png",
+           "parameters": {"x": 0.5, "target_bin": "Cu"}}
+    new = {**old, "snapshot": "elsewhere.png", "pieces_pinched_at_close": ["scrap_001"],
+           "parameters": {**old["parameters"], "other_class_gap": 0.004}}
+    assert RecordsAgree(old, new)  # New fields, and new parameters, are not compared.
+    assert not RecordsAgree(old, {**new, "outcome": "missed"})
+    assert not RecordsAgree(old, {**new, "parameters": {"x": 0.5, "target_bin": "CuAl"}})
+    assert not RecordsAgree(old, {**new, "parameters": {"x": 0.5}})  # One went missing.
