@@ -10,7 +10,9 @@ An episode is finished when its folder holds ``summary.json`` (written last and 
 the episode runner) or ``error.json``. Resuming skips finished episodes and re-runs only the
 unfinished ones from scratch, so no episode is run twice to completion or lost. Workers are
 separate processes that each build their own diagram; only the task (names, seeds, paths) and
-plain results cross process boundaries.
+plain results cross process boundaries. A worker whose campaign process is gone (killed, by
+any signal) ends within a second, so that it does not go on writing into a folder that a
+resumed campaign is running again.
 """
 
 import concurrent.futures
@@ -21,6 +23,7 @@ import os
 import pathlib
 import shutil
 import sys
+import threading
 import time
 import traceback
 
@@ -242,10 +245,30 @@ def _RunOnPool(tasks: list[EpisodeTask], workers: int, bar) -> None:
     # "spawn": every worker starts a fresh interpreter and builds its own Drake diagram.
     context = multiprocessing.get_context("spawn")
     with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
-                                                mp_context=context) as pool:
+                                                mp_context=context,
+                                                initializer=_ExitWithParent,
+                                                initargs=(os.getpid(),)) as pool:
         futures = [pool.submit(RunEpisodeTask, task) for task in tasks]
         for future in concurrent.futures.as_completed(futures):
             _Report(bar, future.result())
+
+
+# How often a pool worker checks that its campaign process is still there, s.
+PARENT_POLL_PERIOD = 0.5
+
+
+def _ExitWithParent(parent_pid: int) -> None:
+    """A pool worker's initializer: a daemon thread ends the worker at once when its parent,
+    the campaign process ``parent_pid``, is gone (the worker is then re-parented). Without it
+    a worker outlives a killed campaign by the rest of its episode, writing into the
+    episode's folder while a resumed campaign starts that episode over."""
+
+    def Watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_PERIOD)
+        os._exit(1)
+
+    threading.Thread(target=Watch, name="exit-with-parent", daemon=True).start()
 
 
 def _RunOnRay(tasks: list[EpisodeTask], address: str, bar) -> None:

@@ -2,6 +2,7 @@
 
 import json
 import os
+import pathlib
 import re
 import signal
 import subprocess
@@ -62,6 +63,48 @@ def test_killed_campaign_resumes_and_records_each_episode_once(tmp_path):
     again = RunCampaign(scenario="small", seeds=[0, 1, 2], policy=None, workers=2, out=out,
                         overrides=TINY, record_replay=False, progress=False)
     assert [r.wall_time_s for r in again] == [r.wall_time_s for r in results]
+
+
+def _SessionProcesses(session: int) -> set[int]:
+    """The live processes of a session (Linux /proc), zombies left out."""
+    found = set()
+    for stat in pathlib.Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue  # Gone meanwhile.
+        if fields[0] != "Z" and int(fields[3]) == session:
+            found.add(int(stat.parent.name))
+    return found
+
+
+@pytest.mark.skipif(not pathlib.Path("/proc/self/stat").exists(), reason="reads Linux /proc")
+def test_a_killed_campaign_takes_its_workers_with_it(tmp_path):
+    out = tmp_path / "campaign"
+    command = [sys.executable, "-m", "scrapsort.cli", "campaign", "--scenario", "small",
+               "--episodes", "2", "--workers", "1", "--no-replay", "--out", str(out)]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    try:
+        # The worker makes the first episode's folder as the episode starts.
+        started = out / "episodes" / "seed_000000"
+        deadline = time.time() + 300
+        while not started.exists() and time.time() < deadline and process.poll() is None:
+            time.sleep(0.2)
+        assert started.exists() and process.poll() is None
+        assert _SessionProcesses(process.pid) - {process.pid}, "no worker started"
+        os.kill(process.pid, signal.SIGKILL)  # The campaign process alone, not its group.
+        process.wait()
+        deadline = time.time() + 20
+        while _SessionProcesses(process.pid) and time.time() < deadline:
+            time.sleep(0.2)
+        assert not _SessionProcesses(process.pid), "a worker outlived its campaign"
+        assert not (started / "summary.json").exists()  # Cut short: a resume starts it over.
+    finally:
+        try:
+            os.killpg(process.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 def test_a_crashing_episode_is_recorded_and_the_others_finish(tmp_path):
