@@ -145,8 +145,8 @@ def CampaignSource(campaign_dir: pathlib.Path, seed: int, action_index: int) -> 
     return TraceSource(scenario=scenario, campaign_record=record)
 
 
-# Fields a re-run's record is compared on: all a record of this version has, less the
-# snapshot's path (the trace writes its own).
+# Fields a re-run's record is not compared on (RecordsAgree): the snapshot's path (the trace
+# writes its own).
 _UNCOMPARED = ("snapshot",)
 
 

@@ -314,23 +314,24 @@ def GapsToOtherClass(heightmap: Heightmap) -> dict[int, float]:
     the distance between the centres of its cell and that cell nearest each other, less one
     cell (0 for cells side by side). An instance's class is the class channel holding most of
     its cells; an instance with no other class in view is left out."""
-    indices = [int(index) for index in np.unique(heightmap.instances) if index >= 0]
-    class_of = {index: int(np.argmax(heightmap.class_masks[:, heightmap.instances == index]
-                                     .sum(axis=1))) for index in indices}
-    cell_class = np.full(heightmap.instances.shape, -1, np.int32)
-    for index, channel in class_of.items():
-        cell_class[heightmap.instances == index] = channel
+    cells = {int(index): heightmap.instances == index
+             for index in np.unique(heightmap.instances) if index >= 0}
+    class_of = {index: int(np.argmax(heightmap.class_masks[:, mask].sum(axis=1)))
+                for index, mask in cells.items()}
     gaps = {}
     for channel in set(class_of.values()):
-        others = (cell_class >= 0) & (cell_class != channel)
+        others = np.zeros(heightmap.instances.shape, bool)
+        for index, mask in cells.items():
+            if class_of[index] != channel:
+                others |= mask
         if not others.any():
             continue
         # Each cell's distance in cells to the nearest cell of another class.
         distance = cv2.distanceTransform((~others).astype(np.uint8), cv2.DIST_L2,
                                          cv2.DIST_MASK_PRECISE)
-        for index in indices:
+        for index, mask in cells.items():
             if class_of[index] == channel:
-                nearest = float(distance[heightmap.instances == index].min())
+                nearest = float(distance[mask].min())
                 gaps[index] = max(nearest - 1.0, 0.0) * heightmap.pixel_size
     return gaps
 
