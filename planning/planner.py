@@ -394,7 +394,8 @@ class Planner(LeafSystem):
             return state
         positions = PiecePositions(poses, self._pieces)
         locations = self._Locations(positions)
-        if state.action is not None:
+        judged = state.action is not None
+        if judged:
             state = self._RecordOutcome(state, time, positions, locations)
         if state.clearing is not None:
             state = self._RecordClear(state, time, locations)
@@ -417,6 +418,12 @@ class Planner(LeafSystem):
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="action_budget")
         if time >= self._episode.max_sim_time:
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="time_budget")
+        if judged:
+            # The policy's request (the action's index, whether the last grasp failed, the
+            # grasps that failed on this scene) is computed from the context's state, which
+            # this update has not written yet: asked now, the policy would not know the
+            # outcome just judged. It is asked at the next update, one planner period on.
+            return state
         action = self._action.Eval(context)
         if action is None:
             # The policy sees no piece it can grasp or push (or none at all).

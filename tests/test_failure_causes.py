@@ -284,6 +284,18 @@ def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):
     assert record["release_retries"] >= 1
 
 
+def test_the_policy_decides_knowing_the_outcome_of_the_action_just_judged(tmp_path):
+    # A two-grasp script: a miss on empty floor, then the piece. The policy is asked for the
+    # second action with the first one's outcome in its request (its index, whether the last
+    # grasp failed, the grasps that failed on the scene): asked with the request the planner
+    # had before it judged the miss, the script played its first grasp twice.
+    miss, piece = _Grasp(0.55, 0.1, 0.0), _Grasp(0.45, 0.0, math.pi / 2)
+    records = _Records(_Merged({"episode": {"max_actions": 2, "script": [miss, piece]}}),
+                       tmp_path / "two")
+    assert [record["outcome"] for record in records] == ["missed", "sorted_correctly"]
+    assert [record["parameters"]["x"] for record in records] == [0.55, 0.45]
+
+
 def test_the_brush_stays_upright_and_firm_in_the_pads_through_a_push():
     """The "pushed_out_of_workspace" push, watched every 0.1 s from fetch to put-back, with the
     brush standing 2 cm off the middle of its holder in x and y: the pads hold the 20 mm handle
