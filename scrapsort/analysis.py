@@ -247,6 +247,52 @@ def _LiftedStats(finished) -> dict:
             "grasps_unread": unread}
 
 
+# The outcomes of a grasp whose one lifted piece (its record's ``pieces_lifted``) was the one
+# the grasp took from the tray; a stuck_to_gripper or multi_pick grasp may list a piece that
+# rode along on a pad from an earlier grasp.
+_TOOK_ITS_PIECE = frozenset({SORTED, "wrong_bin", "dropped_in_transit", "lost_at_release",
+                             "returned_to_tray"})
+
+
+def _SinglePieceCalls(finished) -> dict:
+    """The detector's calls on the pieces that grasps took from the tray one at a time: of
+    the grasps that lifted exactly one piece (outcomes in _TOOK_ITS_PIECE), those whose target
+    bin (the class of the masks the pads closed over) was not the piece's class
+    (summary.json's ``piece_classes``), per true class and by the detector's class score
+    (CLASS_SCORE_BINS). The calls a grasp order cannot change: the purity of the bins is
+    bounded by them. Grasps of episodes or records without those fields count in
+    ``grasps_unread``."""
+    calls = {"grasps": 0, "called_other_class": 0}
+    per_class: dict[str, dict[str, int]] = {}
+    wrong_by_score: dict[str, int] = {}
+    unread = 0
+    for episode in finished:
+        classes = episode.summary.get("piece_classes")
+        for record in episode.records:
+            if record["action_type"] != "grasp" or record["outcome"] not in _TOOK_ITS_PIECE:
+                continue
+            if not classes or "pieces_lifted" not in record:
+                unread += 1
+                continue
+            if len(record["pieces_lifted"]) != 1:
+                continue
+            true_class = classes[record["pieces_lifted"][0]]
+            wrong = record["parameters"].get("target_bin") != true_class
+            group = per_class.setdefault(true_class, {"grasps": 0, "called_other_class": 0})
+            for counts in (calls, group):
+                counts["grasps"] += 1
+                counts["called_other_class"] += wrong
+            if wrong:
+                label = _ClassScoreBin(record)
+                wrong_by_score[label] = wrong_by_score.get(label, 0) + 1
+    rate = _Rate(calls["called_other_class"], calls["grasps"])
+    return {**calls, "rate": rate,
+            "per_class": {c: {**n, "rate": _Rate(n["called_other_class"], n["grasps"])}
+                          for c, n in sorted(per_class.items())},
+            "called_other_class_by_class_score": dict(sorted(wrong_by_score.items())),
+            "grasps_unread": unread}
+
+
 def _ClearStats(finished) -> dict[str, int]:
     """The gripper clears between actions (summary.json's ``gripper_clears``): how many, the
     pieces they took over a bin, those that ended in one and those still on the gripper."""
@@ -333,6 +379,7 @@ def Analyze(campaign_dir: pathlib.Path) -> dict:
         "gripper_clears": _ClearStats(finished),
         "bin_checks": _BinCheckStats(grasps),
         "lifted": _LiftedStats(finished),
+        "single_piece_calls": _SinglePieceCalls(finished),
         "bin_contents": bins,
         "purity_per_bin": purity,
         "recovery_per_class": recovery,

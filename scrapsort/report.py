@@ -117,6 +117,10 @@ def WriteReport(analyses: list[dict], labels: list[str], campaign_dirs: list[pat
                        for r, m in ((a["lifted"]["returned_to_tray"],
                                      a["lifted"]["multi_picks_into_bins"])
                                     for a in analyses)) + "</tr>")
+    rows += ("<tr><th>pieces grasped one at a time: the detector named the other class "
+             "(the target bin was not the piece's)</th>" + "".join(
+                 f"<td>{c['called_other_class']} of {c['grasps']} ({_Percent(c['rate'])})</td>"
+                 for c in (a["single_piece_calls"] for a in analyses)) + "</tr>")
     rows += ("<tr><th>AUC of the detector's class score / of a narrower opening (the "
              "records' values before each grasp; 0.5 is chance)</th>" + "".join(
                  f"<td>{_Number(r['class_score'])} / {_Number(r['narrow_opening'])}</td>"

@@ -294,6 +294,40 @@ def test_analysis_counts_what_the_returns_and_the_multi_picks_held(fixed_campaig
     assert list(causes) == ["0-1 mm", "10-20 mm", "?"] and causes["?"]["missed"] == 1
 
 
+def test_analysis_counts_the_detectors_calls_on_pieces_grasped_one_at_a_time(fixed_campaign):
+    # An episode of four pieces, a and b Cu, c and d CuAl.
+    folder = fixed_campaign / "episodes" / "seed_000002"
+    (folder / "error.json").unlink()
+
+    def Grasp(index, outcome, lifted, target, class_score=None):
+        return {**_Record(index, "grasp", outcome, target=target, class_score=class_score),
+                "pieces_lifted": lifted, "pieces_into_bins": {}}
+
+    records = [
+        Grasp(0, "sorted_correctly", ["a"], "Cu", 0.99),  # Called right.
+        Grasp(1, "wrong_bin", ["c"], "Cu", 0.97),  # CuAl called Cu, sure of it.
+        Grasp(2, "dropped_in_transit", ["b"], "CuAl", 0.7),  # Cu called CuAl, dropped.
+        Grasp(3, "returned_to_tray", ["d"], "CuAl"),  # Called right, sent back.
+        Grasp(4, "stuck_to_gripper", ["c"], "Cu"),  # It may have ridden along: left out.
+        Grasp(5, "multi_pick", ["a", "b"], "Cu"),  # Two pieces: left out.
+    ]
+    (folder / "summary.json").write_text(json.dumps({
+        "actions": 6, "grasps": 6, "pushes": 0, "pieces_total": 4,
+        "pieces_sorted_correctly": 1, "pieces_in_wrong_bin": 1, "pieces_left": 0,
+        "end_reason": "workspace_empty", "sim_time_s": 10.0, "real_time_factor": 1.0,
+        "piece_classes": {"a": "Cu", "b": "Cu", "c": "CuAl", "d": "CuAl"}}))
+    (folder / "episode.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    calls = Analyze(fixed_campaign)["single_piece_calls"]
+    assert (calls["grasps"], calls["called_other_class"]) == (4, 2)
+    assert calls["rate"] == 0.5
+    assert calls["per_class"] == {"Cu": {"grasps": 2, "called_other_class": 1, "rate": 0.5},
+                                  "CuAl": {"grasps": 2, "called_other_class": 1, "rate": 0.5}}
+    assert calls["called_other_class_by_class_score"] == {"0.6-0.8": 1, "0.95-1": 1}
+    # The fixed campaign's records predate pieces_lifted: its four grasps that may have
+    # taken a piece (the miss may not) are unread.
+    assert calls["grasps_unread"] == 4
+
+
 def test_report_links_resolve_to_files(fixed_campaign, tmp_path):
     analysis = Analyze(fixed_campaign)
     out = tmp_path / "report"
