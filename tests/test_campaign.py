@@ -246,6 +246,17 @@ def test_analysis_of_a_fixed_campaign_gives_hand_checked_numbers(fixed_campaign)
     assert a["grasp_failure_causes_by_class_score"]["0.6-0.8"]["wrong_bin"] == 1
 
 
+def _WriteFourPieceEpisode(folder, records, sorted_correctly):
+    """An episode of four pieces, a and b Cu, c and d CuAl, all grasps, one in a wrong bin."""
+    (folder / "summary.json").write_text(json.dumps({
+        "actions": len(records), "grasps": len(records), "pushes": 0, "pieces_total": 4,
+        "pieces_sorted_correctly": sorted_correctly, "pieces_in_wrong_bin": 1,
+        "pieces_left": 0, "end_reason": "workspace_empty", "sim_time_s": 10.0,
+        "real_time_factor": 1.0,
+        "piece_classes": {"a": "Cu", "b": "Cu", "c": "CuAl", "d": "CuAl"}}))
+    (folder / "episode.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+
+
 def test_analysis_counts_what_the_returns_and_the_multi_picks_held(fixed_campaign):
     # The fixed campaign's records predate pieces_lifted: its five grasps are unread.
     assert Analyze(fixed_campaign)["lifted"]["grasps_unread"] == 5
@@ -269,12 +280,7 @@ def test_analysis_counts_what_the_returns_and_the_multi_picks_held(fixed_campaig
         Grasp(5, "multi_pick", ["b", "d"], "Cu", {"b": "Cu", "d": "Cu"}, gap=0.0),
         Grasp(6, "sorted_correctly", ["b"], "Cu", {"b": "Cu"}, gap=0.0008),
     ]
-    (folder / "summary.json").write_text(json.dumps({
-        "actions": 7, "grasps": 7, "pushes": 0, "pieces_total": 4,
-        "pieces_sorted_correctly": 2, "pieces_in_wrong_bin": 1, "pieces_left": 0,
-        "end_reason": "workspace_empty", "sim_time_s": 10.0, "real_time_factor": 1.0,
-        "piece_classes": {"a": "Cu", "b": "Cu", "c": "CuAl", "d": "CuAl"}}))
-    (folder / "episode.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    _WriteFourPieceEpisode(folder, records, sorted_correctly=2)
     assert Analyze(fixed_campaign)["lifted"] == {
         "returned_to_tray": {"mixed": 1, "other_class": 1, "target_class_only": 1,
                              "nothing": 1},
@@ -311,12 +317,7 @@ def test_analysis_counts_the_detectors_calls_on_pieces_grasped_one_at_a_time(fix
         Grasp(4, "stuck_to_gripper", ["c"], "Cu"),  # It may have ridden along: left out.
         Grasp(5, "multi_pick", ["a", "b"], "Cu"),  # Two pieces: left out.
     ]
-    (folder / "summary.json").write_text(json.dumps({
-        "actions": 6, "grasps": 6, "pushes": 0, "pieces_total": 4,
-        "pieces_sorted_correctly": 1, "pieces_in_wrong_bin": 1, "pieces_left": 0,
-        "end_reason": "workspace_empty", "sim_time_s": 10.0, "real_time_factor": 1.0,
-        "piece_classes": {"a": "Cu", "b": "Cu", "c": "CuAl", "d": "CuAl"}}))
-    (folder / "episode.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    _WriteFourPieceEpisode(folder, records, sorted_correctly=1)
     calls = Analyze(fixed_campaign)["single_piece_calls"]
     assert (calls["grasps"], calls["called_other_class"]) == (4, 2)
     assert calls["rate"] == 0.5
