@@ -419,10 +419,8 @@ class Planner(LeafSystem):
         if time >= self._episode.max_sim_time:
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="time_budget")
         if judged:
-            # The policy's request (the action's index, whether the last grasp failed, the
-            # grasps that failed on this scene) is computed from the context's state, which
-            # this update has not written yet: asked now, the policy would not know the
-            # outcome just judged. It is asked at the next update, one planner period on.
+            # The policy's request is computed from the context's state, which this update
+            # has not written yet: it is asked at the next update, knowing this outcome.
             return state
         action = self._action.Eval(context)
         if action is None:
