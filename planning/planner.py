@@ -37,6 +37,7 @@ from planning.bin_check import (
     TrayView,
     ViewTray,
 )
+from planning.clearing import ClearInProgress, PlanClear, RecordClear
 from planning.judge import (
     HELD,
     TRAY,
@@ -51,7 +52,6 @@ from planning.judge import (
 from planning.motion import MotionPlan
 from planning.policy_system import PolicyRequest
 from planning.primitives import (
-    PlanClearGripper,
     PlanGrasp,
     PlanPush,
     PlanRedirect,
@@ -145,9 +145,9 @@ class PlannerState:
     # (x, y, theta) of the grasps that failed since an action last moved a piece.
     failed_grasps_on_scene: tuple[tuple[float, float, float], ...] = ()
     records: tuple[ActionRecord, ...] = ()
-    # The clear under way, (start time, pieces on the gripper, bin); the clears made since the
-    # last action started; every finished clear.
-    clearing: tuple[float, tuple[str, ...], str] | None = None
+    # The clear under way; the clears made since the last action started; every finished
+    # clear.
+    clearing: ClearInProgress | None = None
     clear_attempts: int = 0
     clears: tuple[GripperClear, ...] = ()
     done_reason: str | None = None
@@ -401,15 +401,15 @@ class Planner(LeafSystem):
             state = self._RecordClear(state, time, locations)
         held = tuple(piece.name for piece, location in zip(self._pieces, locations, strict=True)
                      if location == HELD)
-        target_bin, grasp_xy = _ClearDestination(state.records) if held else (None, None)
-        if (target_bin is not None and arrived and time < self._episode.max_sim_time
+        clear = None
+        if (held and arrived and time < self._episode.max_sim_time
                 and state.clear_attempts < self._geometry.motion.clear_attempts):
-            plan = PlanClearGripper(time, state.X_WT_hold,
-                                    grasp_xy if target_bin == BACK_TO_TRAY else target_bin,
-                                    self._geometry)
+            clear = PlanClear(state.records, held, time, state.X_WT_hold, self._geometry)
+        if clear is not None:
+            plan, clearing = clear
             return dataclasses.replace(
                 state, mode=Mode.CLEARING, mode_start_time=time, plan=plan,
-                clearing=(time, held, target_bin), clear_attempts=state.clear_attempts + 1)
+                clearing=clearing, clear_attempts=state.clear_attempts + 1)
         if TRAY not in locations:
             return dataclasses.replace(state, mode=Mode.DONE, done_reason="workspace_empty")
         if not arrived:
@@ -478,15 +478,9 @@ class Planner(LeafSystem):
 
     def _RecordClear(self, state: PlannerState, time: float,
                      locations: tuple[str, ...]) -> PlannerState:
-        start_time, pieces, target_bin = state.clearing
         where = {piece.name: location
                  for piece, location in zip(self._pieces, locations, strict=True)}
-        clear = GripperClear(
-            after_action=state.action_index - 1, start_time=round(start_time, 4),
-            end_time=round(time, 4), target_bin=target_bin, pieces=list(pieces),
-            pieces_into_bins={name: where[name].removeprefix("bin:") for name in pieces
-                              if where[name].startswith("bin:")},
-            still_held=[name for name in pieces if where[name] == HELD])
+        clear = RecordClear(state.clearing, state.action_index - 1, time, where)
         return dataclasses.replace(state, clearing=None, clears=state.clears + (clear,))
 
     def _TcpPose(self, poses) -> RigidTransform:
@@ -581,19 +575,6 @@ def _SettleAfter(plan: MotionPlan, time: float) -> dict:
     return {"mode": Mode.SETTLING, "mode_start_time": time, "minimum_wait": MINIMUM_SETTLE_WAIT,
             "X_WT_hold": plan.PoseAt(plan.end_time),
             "opening_hold": plan.OpeningAt(plan.end_time)}
-
-
-def _ClearDestination(records: tuple[ActionRecord, ...]
-                      ) -> tuple[str | None, tuple[float, float] | None]:
-    """Where a piece still on the gripper is taken, and the latest grasp's (x, y): the bin
-    that grasp released over (its target, or the bin check's), or BACK_TO_TRAY when the check
-    sent its pieces back as a mixed pick, whose piece left on a pad belongs in no bin the
-    station can name; (None, None) without a grasp."""
-    for record in reversed(records):
-        if record.action_type == "grasp":
-            xy = (record.parameters["x"], record.parameters["y"])
-            return record.checked_bin or record.parameters["target_bin"], xy
-    return None, None
 
 
 def _ActionType(action: Action) -> str:

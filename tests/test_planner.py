@@ -10,9 +10,10 @@ from pydrake.systems.analysis import Simulator
 
 from planning.actions import ActionRecord, FailedGrasps, GraspAction
 from planning.bin_check import BACK_TO_TRAY
+from planning.clearing import ClearDestination
 from planning.judge import Region, TrackedPiece, WorkspaceRegions
 from planning.motion import TopDownGripperPose
-from planning.planner import ARM_STUCK_ERROR, Mode, Planner, _ClearDestination
+from planning.planner import ARM_STUCK_ERROR, Mode, Planner
 from planning.primitives import (
     FINGERTIP_BEYOND_TCP,
     PlanClearGripper,
@@ -86,7 +87,7 @@ def test_a_piece_left_on_the_gripper_is_taken_back_over_the_bin_once_before_the_
         if state.mode == Mode.CLEARING:
             break
     assert state.mode == Mode.CLEARING and len(state.records) == 1
-    assert state.clearing[1:] == (("scrap_001",), "Cu")
+    assert (state.clearing.pieces, state.clearing.target_bin) == (("scrap_001",), "Cu")
     # Its plan goes over the grasp's bin, and ends home.
     carry = state.plan.PoseAt(state.plan.phases["carry"][1]).translation()
     np.testing.assert_allclose(carry[:2], BIN_CU[:2], atol=1e-9)
@@ -112,11 +113,11 @@ def test_a_piece_left_on_the_gripper_after_a_mixed_pick_goes_back_to_the_tray_no
                             pieces_out_of_workspace=[], checked_bin=checked_bin)
 
     # The bin the grasp released over: its target, or the one the check chose.
-    assert _ClearDestination((Grasp(None),)) == ("Cu", (0.42, -0.03))
-    assert _ClearDestination((Grasp("CuAl"),)) == ("CuAl", (0.42, -0.03))
+    assert ClearDestination((Grasp(None),)) == ("Cu", (0.42, -0.03))
+    assert ClearDestination((Grasp("CuAl"),)) == ("CuAl", (0.42, -0.03))
     # Sent back as a mixed pick: the piece still held is of a class no check named.
-    assert _ClearDestination((Grasp(BACK_TO_TRAY),)) == (BACK_TO_TRAY, (0.42, -0.03))
-    assert _ClearDestination(()) == (None, None)
+    assert ClearDestination((Grasp(BACK_TO_TRAY),)) == (BACK_TO_TRAY, (0.42, -0.03))
+    assert ClearDestination(()) == (None, None)
     geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
                                  bin_centers={"Cu": BIN_CU}, motion=MotionConfig(),
                                  gripper_speed=0.1, X_WBrushHome=RigidTransform())
