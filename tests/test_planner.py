@@ -10,13 +10,12 @@ from pydrake.systems.analysis import Simulator
 
 from planning.actions import ActionRecord, FailedGrasps, GraspAction
 from planning.bin_check import BACK_TO_TRAY
-from planning.clearing import ClearDestination
-from planning.judge import Region, TrackedPiece, WorkspaceRegions
+from planning.clearing import ClearDestination, ClearInProgress, PlanClear, RecordClear
+from planning.judge import HELD, Region, TrackedPiece, WorkspaceRegions
 from planning.motion import TopDownGripperPose
 from planning.planner import ARM_STUCK_ERROR, Mode, Planner
 from planning.primitives import (
     FINGERTIP_BEYOND_TCP,
-    PlanClearGripper,
     PlanGrasp,
     PrimitiveGeometry,
 )
@@ -121,13 +120,26 @@ def test_a_piece_left_on_the_gripper_after_a_mixed_pick_goes_back_to_the_tray_no
     geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
                                  bin_centers={"Cu": BIN_CU}, motion=MotionConfig(),
                                  gripper_speed=0.1, X_WBrushHome=RigidTransform())
-    plan = PlanClearGripper(0.0, X_WT_HOME, (0.42, -0.03), geometry)
+    assert PlanClear((Grasp(BACK_TO_TRAY),), (), 0.0, X_WT_HOME, geometry) is None
+    plan, clear = PlanClear((Grasp(BACK_TO_TRAY),), ("scrap_001",), 0.0, X_WT_HOME, geometry)
+    assert clear == ClearInProgress(start_time=0.0, pieces=("scrap_001",),
+                                    target_bin=BACK_TO_TRAY)
     lowered = plan.PoseAt(plan.phases["lower"][1]).translation()
     np.testing.assert_allclose(lowered, [0.42, -0.03, 0.01 + MotionConfig().return_release_height],
                                atol=1e-9)
     assert plan.OpeningAt(plan.phases["release"][1]) == MotionConfig().pregrasp_opening
     np.testing.assert_allclose(plan.PoseAt(plan.end_time).translation(),
                                X_WT_HOME.translation(), atol=1e-9)
+
+
+def test_a_clear_is_recorded_with_where_each_of_its_pieces_went():
+    clear = ClearInProgress(start_time=1.23456, pieces=("a", "b", "c"), target_bin="Cu")
+    record = RecordClear(clear, 4, 9.87654, {"a": "bin:Cu", "b": HELD, "c": "tray",
+                                             "d": "bin:CuAl"})
+    assert (record.after_action, record.start_time, record.end_time) == (4, 1.2346, 9.8765)
+    assert record.pieces == ["a", "b", "c"] and record.target_bin == "Cu"
+    # Only the clear's own pieces: "d" was in a bin before it.
+    assert record.pieces_into_bins == {"a": "Cu"} and record.still_held == ["b"]
 
 
 def test_a_grasp_with_its_own_opening_narrows_the_pads_on_the_way_and_opens_them_fully_after():
