@@ -452,7 +452,7 @@ class Scenario:
             # can follow in one step (its near-rigid regime) to about 4 pi^2 m / dt^2, so the
             # pads sank 2-3 mm into a pinched 10 g piece at 4 ms and squeezed it out (README,
             # Modelling notes, Contact).
-            time_step=0.002,
+            time_step=0.001,
             discrete_contact_approximation="sap",
             contact_model="hydroelastic_with_fallback",
             # Polygons: a third of the contact constraints of triangles, and twice the speed of

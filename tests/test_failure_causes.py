@@ -31,17 +31,20 @@ def _Grasp(x, y, theta, target_bin="Cu"):
     return {"type": "grasp", "x": x, "y": y, "theta": theta, "target_bin": target_bin}
 
 
-# A copper piece with an aluminium fin (scrap seed 213) pinched near one end across 19 mm,
+# A copper piece with an aluminium fin (scrap seed 213) pinched near one end across 21 mm,
 # the pads askew, in the quick carry and lowering of the defaults before 2026-12-17 (1.2 s and
-# 0.3 s): in a light grip (25 N) it is carried still (1 mm of slip) and leaves the pads as
-# they open over the bin, landing out of the workspace; the default 150 N (at most k_p w / 4,
-# 94 N, at this width: README Modelling notes, 2F-85) puts it in the bin. (At the 4 ms step before
-# 2026-12-17 the light grip dropped it in the carry.)
+# 0.3 s): in a light grip (25 N) it is carried still (under 1 mm of slip) and leaves the pads as
+# they open over the bin, landing out of the workspace; the default 150 N (at most k_p w / 4
+# at this width: README Modelling notes, 2F-85) puts it in the bin. Found at the 1 ms step
+# (2026-12-25): x = 0.434 at 1.38 rad and 0.4308 at 1.42 lose it at 25 N too, but at 150 N
+# they stick to a pad and lose it at the release; 0.4308 at 1.30, 1.34 and 1.38 sort it at
+# 25 N. (The 2 ms step's scene was 0.4308 at 1.38; the 4 ms step's light grip dropped it in
+# the carry.)
 LIGHT_GRIP_PINCH = {
     "random_seed": 213,
     "motion": {"carry_duration": 1.2, "lower_duration": 0.3},
     "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
-    "episode": {"script": [_Grasp(0.4308, 0.0, 1.38, "CuAl")]},
+    "episode": {"script": [_Grasp(0.428, 0.0, 1.38, "CuAl")]},
 }
 
 # The bent tube that stays wedged on a pad after the release (see "stuck_to_gripper").
@@ -51,19 +54,26 @@ STUCK_SCENE = {
     "episode": {"script": [_Grasp(0.452, 0.0, 1.5015)]},
 }
 
+# A bent tube (scrap seed 20) that stays on a pad at the first release and is shaken off by
+# the first release retry. At the 1 ms step (2026-12-25) the two retries did not free the
+# tube of seeds 30, 33 and 35 at x = 0.452 (nor seed 30's at 0.456): the clear between
+# actions then did; of seeds 16-24 at x = 0.452, seed 20 needed one retry, seed 23 two and
+# the rest none. (At the 2 ms step the retries shook off seed 30's tube.)
+SHAKEN_OFF_SCENE = STUCK_SCENE | {"random_seed": 20}
+
 # The copper piece grasped for the CuAl bin (the "wrong_bin" scene).
 WRONG_BIN_GRASP = _Grasp(0.44, 0.0, math.pi / 2, "CuAl")
 
 SCENES = {
     # Closing on an empty patch of the tray.
     "missed": {"episode": {"script": [_Grasp(0.55, 0.1, 0.0)]}},
-    # Closing along the piece: the pads press on its two ends, 45 mm apart, and slide in over
-    # them as they close; when the close ends (pads 11 mm apart) both still press along the
-    # closing axis, and within 0.1 s the piece has popped out under them, which then meet.
-    # Found by trying grasps of it (2026-12-24): 3 mm either side in x slip too (2-8 mm apart
-    # when the close ends); turned by 0.08 rad, the pads are over it by then (missed), and
-    # across it (theta = pi / 2) they lift it.
-    "slipped_in_lift": {"episode": {"script": [_Grasp(0.45, 0.0, 0.0)]}},
+    # Closing along the piece: the pads press on its two ends and slide in over them as they
+    # close; when the close ends (pads 7 mm apart) both still press along the closing axis,
+    # and in the lift the piece pops out under them. Found by trying grasps of it at the 1 ms
+    # step (2026-12-25): at x = 0.447, 0.453 and 0.456 the pads are over it by then (missed),
+    # at 0.45 they lift it, and turned by -0.03 or 0.05 rad at 0.45 it slips too. (At the
+    # 2 ms step the scene was x = 0.45, and 3 mm either side slipped too.)
+    "slipped_in_lift": {"episode": {"script": [_Grasp(0.444, 0.0, 0.0)]}},
     # The left pad comes down right on top of a piece lying across its path.
     "collision": {"pile": {"placements": [[0.45, 0.0, math.pi / 2]]},
                   "episode": {"script": [_Grasp(0.4925, 0.0, 0.0)]}},
@@ -72,12 +82,12 @@ SCENES = {
     # The bin check is off: it would see the Cu piece leave the tray and take it to the Cu bin
     # (test_the_bin_check_takes_a_lifted_piece_to_its_own_bin).
     "wrong_bin": {"episode": {"script": [WRONG_BIN_GRASP], "bin_check": {"enabled": False}}},
-    # Two pieces side by side, squeezed together. At the 2 ms step (2026-12-17, scenario
-    # plant_config) 6 and 7 mm either side of the grasp lift both; at 6.5, 8 (the scene at
-    # 4 ms) and 9 mm both are squeezed out on the way, at 7.5 mm one is lifted, and at 10 mm
-    # the pads push both aside.
+    # Two pieces side by side, squeezed together. At the 1 ms step (2026-12-25, scenario
+    # plant_config) 6 and 7.5 mm either side of the grasp lift both; at 6.5, 7 (the scene at
+    # 2 ms) and 8 mm both are squeezed out in the lift. (At 2 ms, 6 and 7 mm lifted both; at
+    # 10 mm the pads push both aside.)
     "multi_pick": {"num_pieces": 2,
-                   "pile": {"placements": [[0.45, -0.007, 0.0], [0.45, 0.007, 0.0]]},
+                   "pile": {"placements": [[0.45, -0.006, 0.0], [0.45, 0.006, 0.0]]},
                    "episode": {"script": [_Grasp(0.45, 0.0, math.pi / 2)]}},
     # A grasp far beyond the UR5's 0.85 m reach.
     "unreachable": {"episode": {"script": [_Grasp(1.3, 0.0, 0.0)]}},
@@ -91,15 +101,15 @@ SCENES = {
     # A copper piece with an aluminium fin (scrap seed 208) pinched near one end across a thin
     # section, the pads askew: the pads close to 4 mm, where the finger servo presses with
     # about 20 N whatever the set grip (2F-85, README Modelling notes); it holds through the
-    # lift, swings about the pads and is flung out in the carry. Chaotic: at the 2 ms step
-    # (2026-12-17, scenario plant_config) and a 20 N grip in the quick carry (1.2 s), x = 0.420
-    # and 0.422 at 1.40 rad and 0.422 at 1.38 drop it, 0.424 at 1.40 and 0.422 at 1.42 hold
-    # it; at 25 N here it drops, at 150 N it lands in the bin after slipping 21 cm.
+    # lift, swings about the pads and is flung out in the carry. Chaotic: at the 1 ms step
+    # (2026-12-25, scenario plant_config) and a 25 N grip, x = 0.418 at 1.40 rad drops it and
+    # 0.420, 0.422, 0.424 and 0.426 at 1.38-1.42 hold it into the bin. (At 2 ms, 0.422 at 1.40
+    # dropped it, and at 150 N it landed in the bin after slipping 21 cm.)
     "dropped_in_transit": {
         "random_seed": 208,
         "gripper": {"grip_force": 25.0},
         "scrap": {"class_fractions": {"CuAl": 1.0}, "longest_dimension_range": [0.04, 0.06]},
-        "episode": {"script": [_Grasp(0.422, 0.0, 1.40, "CuAl")]},
+        "episode": {"script": [_Grasp(0.418, 0.0, 1.40, "CuAl")]},
     },
     # Carried all the way to a Cu "bin" only 5 mm wide and flat: released over it, the piece
     # lands beside it. In a light grip (25 N) and a quick carry and lowering (1.2 s and 0.3 s,
@@ -117,7 +127,9 @@ SCENES = {
     # open over the bin: the pad is wedged between the tube's two end segments. Found by trying
     # seeds 16-36 at x = 0.448, 0.452 and 0.456 at the 2 ms step (2026-12-17, scenario
     # plant_config): seeds 30, 33 and 35 stick at all three, 8 more at one or two (seed 23, the
-    # scene at 4 ms, sticks at 0.452 but then falls out of the workspace). Without release
+    # scene at 4 ms, sticks at 0.452 but then falls out of the workspace); at the 1 ms step
+    # (2026-12-25) seed 30 still sticks at 0.452 and 0.456, and seeds 33 and 35 at 0.452,
+    # even through two release retries. Without release
     # retries (motion.release_retries) it stays stuck through the grasp; the clear between
     # actions (motion.clear_attempts) then takes it back over its bin.
     "stuck_to_gripper": STUCK_SCENE | {"motion": {"release_retries": 0}},
@@ -277,8 +289,8 @@ def test_the_bin_check_returns_a_mixed_multi_pick_to_the_tray_when_asked(return_
 
 
 def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):
-    """The "stuck_to_gripper" scene with the default release retries: the shake frees it."""
-    (record,) = _Records(_Merged(STUCK_SCENE), tmp_path)
+    """A tube stuck on a pad, with the default release retries: the shake frees it."""
+    (record,) = _Records(_Merged(SHAKEN_OFF_SCENE), tmp_path)
     assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
     assert record["pieces_into_bins"] == {"scrap_000": "Cu"}
     assert record["release_retries"] >= 1
