@@ -12,13 +12,15 @@ import time
 import cv2
 import numpy as np
 import pytest
+from steps import BOOKKEEPING_PLANT
 
 from scrapsort.analysis import GRASP_RANKINGS, Analyze, RankingAuc
 from scrapsort.campaign import EpisodeTask, RunCampaign, RunEpisodeTask, _RunOnPool
 from scrapsort.cli import main
 from scrapsort.report import PLOTS, WriteReport
 
-TINY = "{num_pieces: 1, episode: {max_actions: 1}}"
+# One piece, one action, at the bookkeeping step (tests/steps.py).
+TINY = f"{{num_pieces: 1, episode: {{max_actions: 1}}, {BOOKKEEPING_PLANT}}}"
 
 
 class _Bar:

@@ -7,6 +7,7 @@ import re
 
 import cv2
 import pytest
+from steps import BOOKKEEPING_PLANT
 
 from scrapsort.episode import RunEpisode
 from scrapsort.scenario import LoadScenario
@@ -82,7 +83,9 @@ def test_each_action_has_a_snapshot_and_a_replay_marker(short_episode):
 
 
 def test_same_seed_same_episode(tmp_path):
-    scenario = LoadScenario(name_or_file="small", overrides="{num_pieces: 2, random_seed: 3}")
+    # Determinism is the code's, so at the bookkeeping step (tests/steps.py).
+    scenario = LoadScenario(name_or_file="small",
+                            overrides=f"{{num_pieces: 2, random_seed: 3, {BOOKKEEPING_PLANT}}}")
     summaries = []
     journals = []
     for attempt in range(2):
