@@ -448,10 +448,11 @@ class Scenario:
     # hydroelastic geometry (README, Modelling notes, Contact).
     plant_config: MultibodyPlantConfig = dataclasses.field(
         default_factory=lambda: MultibodyPlantConfig(
-            # 2 ms (4 ms before 2026-12-17): SAP softens a contact stiffer than a light piece
-            # can follow in one step (its near-rigid regime) to about 4 pi^2 m / dt^2, so the
-            # pads sank 2-3 mm into a pinched 10 g piece at 4 ms and squeezed it out (README,
-            # Modelling notes, Contact).
+            # 1 ms (2 ms before 2026-12-25, 4 ms before 2026-12-17): SAP softens a contact
+            # stiffer than a light piece can follow in one step (its near-rigid regime) to about
+            # 4 pi^2 m / dt^2, so the pads sank 2-3 mm into a pinched 10 g piece at 4 ms and
+            # squeezed it out; at 1 ms the ten Sec. VI-D piles lost 16 pieces in the lift and
+            # the carry, against 50 at 2 ms (README, Modelling notes, Contact).
             time_step=0.001,
             discrete_contact_approximation="sap",
             contact_model="hydroelastic_with_fallback",

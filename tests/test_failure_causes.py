@@ -37,9 +37,9 @@ def _Grasp(x, y, theta, target_bin="Cu"):
 # they open over the bin, landing out of the workspace; the default 150 N (at most k_p w / 4
 # at this width: README Modelling notes, 2F-85) puts it in the bin. Found at the 1 ms step
 # (2026-12-25): x = 0.434 at 1.38 rad and 0.4308 at 1.42 lose it at 25 N too, but at 150 N
-# they stick to a pad and lose it at the release; 0.4308 at 1.30, 1.34 and 1.38 sort it at
-# 25 N. (The 2 ms step's scene was 0.4308 at 1.38; the 4 ms step's light grip dropped it in
-# the carry.)
+# the first sticks to a pad and the second is lost at the release; 0.4308 at 1.30, 1.34 and
+# 1.38 sort it at 25 N. (The 2 ms step's scene was 0.4308 at 1.38; the 4 ms step's light
+# grip dropped it in the carry.)
 LIGHT_GRIP_PINCH = {
     "random_seed": 213,
     "motion": {"carry_duration": 1.2, "lower_duration": 0.3},
@@ -102,8 +102,9 @@ SCENES = {
     # section, the pads askew: the pads close to 4 mm, where the finger servo presses with
     # about 20 N whatever the set grip (2F-85, README Modelling notes); it holds through the
     # lift, swings about the pads and is flung out in the carry. Chaotic: at the 1 ms step
-    # (2026-12-25, scenario plant_config) and a 25 N grip, x = 0.418 at 1.40 rad drops it and
-    # 0.420, 0.422, 0.424 and 0.426 at 1.38-1.42 hold it into the bin. (At 2 ms, 0.422 at 1.40
+    # (2026-12-25, scenario plant_config) and a 25 N grip, x = 0.418 at 1.40 rad drops it;
+    # 0.420 at 1.38 and 1.40, 0.422 at 1.38 and 1.42, 0.424 and 0.426 at 1.40 hold it into
+    # the bin. (At 2 ms, 0.422 at 1.40
     # dropped it, and at 150 N it landed in the bin after slipping 21 cm.)
     "dropped_in_transit": {
         "random_seed": 208,
