@@ -354,8 +354,12 @@ class Planner(LeafSystem):
             if held and state.release_retries < self._geometry.motion.release_retries:
                 # A piece stayed on a pad: shake it off (re-closing first from the second try
                 # on) before going home. The earlier phases keep their times.
+                over = (state.action.target_bin if state.bin_check is None
+                        else state.bin_check.bin)
                 retry = PlanReleaseRetry(time, plan.PoseAt(release[1]),
-                                         state.release_retries >= 1, self._geometry)
+                                         state.release_retries >= 1,
+                                         None if over == BACK_TO_TRAY else over,
+                                         self._geometry)
                 plan = dataclasses.replace(retry, phases={**plan.phases, **retry.phases})
                 updates["plan"] = plan
                 updates["release_retries"] = state.release_retries + 1

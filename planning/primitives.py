@@ -118,14 +118,16 @@ def _ReleaseAndReturn(builder: MotionBuilder, geometry: PrimitiveGeometry) -> No
 
 
 def PlanReleaseRetry(start_time: float, X_WT_start: RigidTransform, reclose: bool,
-                     geometry: PrimitiveGeometry) -> MotionPlan:
+                     over_bin: str | None, geometry: PrimitiveGeometry) -> MotionPlan:
     """Frees a piece that stayed on a pad after the release, then returns home.
 
-    From the release pose, with the pads open: the shake-off (``_ShakeOff``). The phase
-    "release" ends when the shaking does.
+    From the release pose, with the pads open: the shake-off (``_ShakeOff``), down at
+    motion.shake_height above the floor of the bin ``over_bin`` released over (None: where
+    the release was, as over the tray). The phase "release" ends when the shaking, and over
+    a bin the way back up, does.
     """
     builder = MotionBuilder(start_time, X_WT_start, geometry.motion.pregrasp_opening)
-    _ShakeOff(builder, reclose, geometry)
+    _ShakeOff(builder, reclose, geometry, over_bin)
     builder.MoveTo(geometry.X_WT_home, geometry.motion.move_duration, "return")
     return builder.Build()
 
@@ -144,9 +146,10 @@ def PlanClearGripper(start_time: float, X_WT_start: RigidTransform,
     builder = MotionBuilder(start_time, X_WT_start, motion.pregrasp_opening)
     if isinstance(over, str):
         _CarryAndLower(builder, over, theta, geometry)
+        _ShakeOff(builder, True, geometry, over)
     else:
         _CarryAndLowerOverTray(builder, over, theta, geometry)
-    _ShakeOff(builder, True, geometry)
+        _ShakeOff(builder, True, geometry)
     builder.MoveTo(geometry.X_WT_home, motion.move_duration, "return")
     return builder.Build()
 
@@ -164,19 +167,29 @@ def _CarryAndLower(builder: MotionBuilder, target_bin: str, theta: float,
                    motion.lower_duration, "lower")
 
 
-def _ShakeOff(builder: MotionBuilder, reclose: bool, geometry: PrimitiveGeometry) -> None:
-    """From where the builder is, pads open: optionally closes and reopens the pads (a piece
+def _ShakeOff(builder: MotionBuilder, reclose: bool, geometry: PrimitiveGeometry,
+              over_bin: str | None = None) -> None:
+    """From where the builder is, pads open: over a bin (``over_bin``), first straight down
+    to motion.shake_height above its floor; optionally closes and reopens the pads (a piece
     wedged on one pad is pushed off it by the other), then shakes the gripper along its closing
     axis, the direction in which a bent piece clipped around a pad slides off it, and comes
-    back. Marks the shaking as the phase "release"."""
+    back (and up again, over a bin). Marks all of it as the phase "release"."""
     motion = geometry.motion
+    release_start = builder.time
+    if over_bin is not None:
+        # A piece shaken off leaves with the stroke's speed: low in the bin, its walls catch
+        # it (scrapsort/scenario.py, MotionConfig.shake_height). (A second try starts there.)
+        x, y, _ = builder.pose.translation()
+        theta = ClosingAxisAngle(builder.pose)
+        bin_floor = geometry.bin_centers[over_bin][2]
+        builder.MoveTo(TopDownGripperPose(x, y, bin_floor + motion.shake_height, theta),
+                       motion.lower_duration)
     X_WT_start = builder.pose
     if reclose:
         builder.SetOpening(0.0)
         builder.Hold(geometry.CloseDuration(motion.pregrasp_opening))
         builder.SetOpening(motion.pregrasp_opening)
         builder.Hold(geometry.CloseDuration(motion.pregrasp_opening))
-    shake_start = builder.time
     x, y, z = X_WT_start.translation()
     theta = ClosingAxisAngle(X_WT_start)
     stroke = motion.shake_amplitude * np.array([np.cos(theta), np.sin(theta)])
@@ -185,7 +198,12 @@ def _ShakeOff(builder: MotionBuilder, reclose: bool, geometry: PrimitiveGeometry
             builder.MoveTo(TopDownGripperPose(x + sign * stroke[0], y + sign * stroke[1], z,
                                               theta), motion.shake_period / 2)
     builder.MoveTo(X_WT_start, motion.shake_period / 4)
-    builder.MarkPhase("release", shake_start)
+    if over_bin is not None:
+        # Back up before the phase ends: down there a piece still on a pad hangs below the
+        # height that counts as held (diagrams/sorting.py, HELD_HEIGHT_ABOVE_FLOOR).
+        builder.MoveTo(TopDownGripperPose(x, y, bin_floor + motion.release_height, theta),
+                       motion.lower_duration)
+    builder.MarkPhase("release", release_start)
 
 
 def PlanGraspLift(x: float, y: float, theta: float, start_time: float,

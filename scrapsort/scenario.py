@@ -167,6 +167,12 @@ class MotionConfig:
     # first, up to ``clear_attempts`` times before the next action (or the episode's end);
     # otherwise it would ride along with the next action.
     clear_attempts: int = 1
+    # Over a bin, both shake a piece off lower than the release: with the tcp this high above
+    # the bin's floor, m (the fingertips, 18 mm below the tcp, 12 mm over the bins' 60 mm
+    # walls). A piece shaken off leaves with the stroke's speed, up to about 0.6 m/s; from
+    # release_height it fell 0.1 m to the walls' top and flew up to 0.09 m sideways, over the
+    # wall of a bin 0.08 m in half-width; from here it falls 0.03 m there.
+    shake_height: float = 0.09
     shake_amplitude: float = 0.02
     shake_cycles: int = 3
     shake_period: float = 0.2

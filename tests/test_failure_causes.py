@@ -54,12 +54,14 @@ STUCK_SCENE = {
     "episode": {"script": [_Grasp(0.452, 0.0, 1.5015)]},
 }
 
-# A bent tube (scrap seed 20) that stays on a pad at the first release and is shaken off by
-# the first release retry. At the 1 ms step (2026-12-25) the two retries did not free the
-# tube of seeds 30, 33 and 35 at x = 0.452 (nor seed 30's at 0.456): the clear between
-# actions then did; of seeds 16-24 at x = 0.452, seed 20 needed one retry, seed 23 two and
-# the rest none. (At the 2 ms step the retries shook off seed 30's tube.)
-SHAKEN_OFF_SCENE = STUCK_SCENE | {"random_seed": 20}
+# A bent tube (scrap seed 26) that stays on a pad at the first release and is shaken off by
+# the first release retry, into the bin. Shaken at the release height, as until 2026-12-25
+# (seventeenth session), it flew over the bin's wall (lost_at_release); shaken low in the bin
+# (motion.shake_height) it lands inside. Of seeds 16-30, 33 and 35-37 at x = 0.452 at the
+# 1 ms step, eight needed retries: shaken high, 4 were sorted, seed 26 lost and seeds 30, 33
+# and 35 stuck through both retries; shaken low, all but seed 35 were sorted (30 and 33 at
+# the second retry).
+SHAKEN_OFF_SCENE = STUCK_SCENE | {"random_seed": 26}
 
 # The copper piece grasped for the CuAl bin (the "wrong_bin" scene).
 WRONG_BIN_GRASP = _Grasp(0.44, 0.0, math.pi / 2, "CuAl")
@@ -130,7 +132,8 @@ SCENES = {
     # plant_config): seeds 30, 33 and 35 stick at all three, 8 more at one or two (seed 23, the
     # scene at 4 ms, sticks at 0.452 but then falls out of the workspace); at the 1 ms step
     # (2026-12-25) seed 30 still sticks at 0.452 and 0.456, and seeds 33 and 35 at 0.452,
-    # even through two release retries. Without release
+    # even through two release retries (shaken low in the bin since the seventeenth session,
+    # seed 30's and 33's come off at the second; SHAKEN_OFF_SCENE). Without release
     # retries (motion.release_retries) it stays stuck through the grasp; the clear between
     # actions (motion.clear_attempts) then takes it back over its bin.
     "stuck_to_gripper": STUCK_SCENE | {"motion": {"release_retries": 0}},

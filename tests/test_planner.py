@@ -16,10 +16,12 @@ from planning.motion import TopDownGripperPose
 from planning.planner import ARM_STUCK_ERROR, Mode, Planner
 from planning.primitives import (
     FINGERTIP_BEYOND_TCP,
+    PlanClearGripper,
     PlanGrasp,
+    PlanReleaseRetry,
     PrimitiveGeometry,
 )
-from scrapsort.scenario import EpisodeConfig, MotionConfig
+from scrapsort.scenario import EpisodeConfig, MotionConfig, Scenario
 
 # Body indices of the fixed poses: the world, the tcp's body, one piece, the brush, the two
 # fingers, and a second piece (with ``hanging``).
@@ -130,6 +132,41 @@ def test_a_piece_left_on_the_gripper_after_a_mixed_pick_goes_back_to_the_tray_no
     assert plan.OpeningAt(plan.phases["release"][1]) == MotionConfig().pregrasp_opening
     np.testing.assert_allclose(plan.PoseAt(plan.end_time).translation(),
                                X_WT_HOME.translation(), atol=1e-9)
+
+
+def test_a_piece_on_a_pad_is_shaken_off_low_in_its_bin_and_the_release_ends_back_up():
+    # Shaken off at the release height, a piece leaves with the stroke's speed and can fly
+    # over the bin's wall (scrapsort/scenario.py, MotionConfig.shake_height).
+    motion = MotionConfig()
+    geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
+                                 bin_centers={"Cu": BIN_CU}, motion=motion, gripper_speed=0.1,
+                                 X_WBrushHome=RigidTransform())
+    X_WT_release = TopDownGripperPose(BIN_CU[0], BIN_CU[1], BIN_CU[2] + motion.release_height,
+                                      0.3)
+    plans = (PlanReleaseRetry(5.0, X_WT_release, False, "Cu", geometry),
+             PlanReleaseRetry(5.0, X_WT_release, True, "Cu", geometry),
+             PlanClearGripper(5.0, X_WT_HOME, "Cu", geometry))
+    for plan in plans:
+        start, end = plan.phases["release"]
+        p = np.array([plan.PoseAt(t).translation() for t in np.linspace(start, end, 801)])
+        assert p[:, 2].min() == pytest.approx(BIN_CU[2] + motion.shake_height, abs=1e-9)
+        # Over the bin's middle all along, the strokes along the closing axis only,
+        assert np.linalg.norm(p[:, :2] - BIN_CU[:2], axis=1).max() <= (motion.shake_amplitude
+                                                                        + 1e-9)
+        # and back at the release height when the phase ends (a piece still on a pad is
+        # then in the air, held), before going home.
+        np.testing.assert_allclose(p[-1], [BIN_CU[0], BIN_CU[1],
+                                           BIN_CU[2] + motion.release_height], atol=1e-9)
+        assert plan.PoseAt(plan.end_time).IsNearlyEqualTo(X_WT_HOME, 1e-9)
+    # The fingertips stay over the default bins' walls.
+    assert motion.shake_height - FINGERTIP_BEYOND_TCP > max(b.wall_height
+                                                            for b in Scenario().bins)
+    # Over the tray (the pieces of a mixed pick sent back), it shakes where it released.
+    X_WT_tray = TopDownGripperPose(0.42, -0.03, 0.01 + motion.return_release_height, 0.3)
+    plan = PlanReleaseRetry(5.0, X_WT_tray, True, None, geometry)
+    start, end = plan.phases["release"]
+    z = [plan.PoseAt(t).translation()[2] for t in np.linspace(start, end, 201)]
+    np.testing.assert_allclose(z, 0.01 + motion.return_release_height, atol=1e-9)
 
 
 def test_a_clear_is_recorded_with_where_each_of_its_pieces_went():
