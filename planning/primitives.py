@@ -178,7 +178,7 @@ def _ShakeOff(builder: MotionBuilder, reclose: bool, geometry: PrimitiveGeometry
     release_start = builder.time
     if over_bin is not None:
         # A piece shaken off leaves with the stroke's speed: low in the bin, its walls catch
-        # it (scrapsort/scenario.py, MotionConfig.shake_height). (A second try starts there.)
+        # it (scrapsort/scenario.py, MotionConfig.shake_height).
         x, y, _ = builder.pose.translation()
         theta = ClosingAxisAngle(builder.pose)
         bin_floor = geometry.bin_centers[over_bin][2]

@@ -93,6 +93,10 @@ def ValidateScenario(scenario: Scenario) -> None:
                  "lift_duration", "carry_duration", "lower_duration", "push_duration"):
         if not getattr(motion, name) > 0.0:
             raise UserInputError(f"motion.{name} must be positive, got {getattr(motion, name)}")
+    if not 0.0 < motion.shake_height <= motion.release_height:
+        raise UserInputError(f"motion.shake_height must be above 0 and at most "
+                             f"motion.release_height ({motion.release_height}), got "
+                             f"{motion.shake_height}")
     sleep = scenario.sleep
     for name in ("linear_speed", "angular_speed", "still_time", "tool_distance",
                  "piece_distance", "check_interval"):
