@@ -140,6 +140,9 @@ class PlannerState:
     # (episode.bin_check; None until it ran).
     tray_before: TrayView | None = None
     bin_check: BinCheck | None = None
+    # The pieces in the air when the check ran: none, and what it sent back to the tray was
+    # lost in the carry before (a drop, not a returned multi-pick).
+    held_at_check: tuple[str, ...] = ()
     last_grasp_failed: bool = False
     pushes_without_effect: int = 0
     # (x, y, theta) of the grasps that failed since an action last moved a piece.
@@ -338,6 +341,7 @@ class Planner(LeafSystem):
                              self._ViewTray(context),
                              self._episode.bin_check, self._lifted_look)
             updates["bin_check"] = check
+            updates["held_at_check"] = self._HeldPieces(poses)
             if check.bin != state.action.target_bin:
                 start = (time, plan.PoseAt(time), plan.OpeningAt(time))
                 redirect = (PlanReturnToTray(*start, (state.action.x, state.action.y),
@@ -451,7 +455,7 @@ class Planner(LeafSystem):
             release_retries=0, force_at_lift=None,
             X_FPieces_lift=(), slip=None,
             forces_by_body=(), tracking_error=0.0, clear_attempts=0,
-            tray_before=tray_before, bin_check=None,
+            tray_before=tray_before, bin_check=None, held_at_check=(),
         )
 
     def _ViewTray(self, context, keep_frame: bool = False) -> TrayView:
@@ -511,7 +515,8 @@ class Planner(LeafSystem):
             timed_out=timed_out, held_after_release=tuple(state.held_after_release or ()),
             held_at_release=tuple(state.held_at_release or ()),
             returned_to_tray=(state.bin_check is not None
-                              and state.bin_check.bin == BACK_TO_TRAY),
+                              and state.bin_check.bin == BACK_TO_TRAY
+                              and bool(state.held_at_check)),
             pinched_at_close=state.pinched_at_close,
         )
         held = set(state.held_after_lift)
