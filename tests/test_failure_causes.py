@@ -33,13 +33,15 @@ def _Grasp(x, y, theta, target_bin="Cu"):
 
 # A copper piece with an aluminium fin (scrap seed 213) pinched near one end across 21 mm,
 # the pads askew, in the quick carry and lowering of the defaults before 2026-12-17 (1.2 s and
-# 0.3 s): in a light grip (25 N) it is carried still (under 1 mm of slip) and leaves the pads as
-# they open over the bin, landing out of the workspace; the default 150 N (at most k_p w / 4
-# at this width: README Modelling notes, 2F-85) puts it in the bin. Found at the 1 ms step
-# (2026-12-25): x = 0.434 at 1.38 rad and 0.4308 at 1.42 lose it at 25 N too, but at 150 N
-# the first sticks to a pad and the second is lost at the release; 0.4308 at 1.30, 1.34 and
-# 1.38 sort it at 25 N. (The 2 ms step's scene was 0.4308 at 1.38; the 4 ms step's light
-# grip dropped it in the carry.)
+# 0.3 s): in a light grip (25 N) it is carried still (under 1 mm of slip) but stays on a pad
+# when the pads open over the bin, and only a release retry frees it; the default 150 N (at
+# most k_p w / 4 at this width: README Modelling notes, 2F-85) holds it squarely, and it drops
+# into the bin as the pads open. Until the retries shook low in the bin (2026-12-25,
+# seventeenth session) the light grip's retry flung it out of the workspace; shaken low, it
+# lands in the bin, and so did the neighbours of the 1 ms step's search that the light grip
+# lost then (x = 0.434 at 1.38 rad, 0.4308 at 1.42; at 150 N the first sticks through both
+# retries). (The 2 ms step's scene was 0.4308 at 1.38; the 4 ms step's light grip dropped it
+# in the carry.)
 LIGHT_GRIP_PINCH = {
     "random_seed": 213,
     "motion": {"carry_duration": 1.2, "lower_duration": 0.3},
@@ -225,14 +227,16 @@ def test_grasps_by_the_wall_are_judged_by_what_the_fingers_met(x, theta, cause, 
         assert record["tracking_error"] < 0.03
 
 
-def test_the_default_grip_sorts_the_pinch_that_a_light_grip_loses(tmp_path):
-    """LIGHT_GRIP_PINCH at 25 N: lost; at the default grip force (150 N): sorted."""
+def test_the_default_grip_releases_the_pinch_that_a_light_grip_leaves_on_a_pad(tmp_path):
+    """LIGHT_GRIP_PINCH at 25 N: on a pad at the release, freed by a retry into the bin; at
+    the default grip force (150 N): sorted as the pads open, no retry needed."""
     (light,) = _Records(_Merged(LIGHT_GRIP_PINCH | {"gripper": {"grip_force": 25.0}}),
                         tmp_path / "light")
-    assert light["outcome"] != Outcome.SORTED_CORRECTLY.value
-    assert light["pieces_into_bins"] == {}
+    assert light["release_retries"] >= 1 and light["slip_during_transport"] < 0.01
+    assert light["pieces_into_bins"] == {"scrap_000": "CuAl"}
     (record,) = _Records(_Merged(LIGHT_GRIP_PINCH), tmp_path / "default")
     assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
+    assert record["release_retries"] == 0
     assert record["pieces_into_bins"] == {"scrap_000": "CuAl"}
     assert record["finger_force_at_lift"] > 25.0  # More than the light grip could give.
 
