@@ -1,6 +1,11 @@
 """Clearing the gripper between actions: a piece still on a pad once an action has settled
-is carried back over the bin its grasp released over and shaken off (PlanClearGripper,
-motion.clear_attempts), and each try is recorded as a GripperClear.
+(a rider) is carried back over the bin it was grasped for and shaken off (PlanClearGripper,
+motion.clear_attempts; more with the tray empty, motion.final_clear_attempts), and each try
+is recorded as a GripperClear.
+
+A rider keeps the bin of the grasp that lifted it (Riders) through the actions it rides
+along with: a copper piece stuck on a pad since a grasp for the Cu bin is not shaken off
+over the CuAl bin because the next grasp went there.
 
 The planner (planning/planner.py) runs the clear's plan in its CLEARING mode; what is
 decided here is where the piece goes and what the record says.
@@ -40,18 +45,37 @@ def ClearDestination(records: tuple[ActionRecord, ...]
     return None, None
 
 
-def PlanClear(records: tuple[ActionRecord, ...], held: tuple[str, ...], time: float,
+# The pieces on the gripper between actions, by name, each with the bin it is cleared over.
+Riders = tuple[tuple[str, str], ...]
+
+
+def UpdateRiders(riders: Riders, held: tuple[str, ...],
+                 records: tuple[ActionRecord, ...]) -> Riders:
+    """The riders once an action has settled with the pieces ``held`` (by name): a piece that
+    rode before keeps its bin; one new on the gripper takes the latest grasp's destination
+    (ClearDestination); a piece no longer held is no rider. None before the first grasp."""
+    bins = dict(riders)
+    latest, _ = ClearDestination(records)
+    return tuple((name, bins.get(name, latest)) for name in held
+                 if bins.get(name, latest) is not None)
+
+
+def PlanClear(riders: Riders, records: tuple[ActionRecord, ...], time: float,
               X_WT_start: RigidTransform, geometry: PrimitiveGeometry
               ) -> tuple[MotionPlan, ClearInProgress] | None:
-    """The plan and the clear's start for the pieces ``held`` on the gripper (by name), from
-    the tcp's pose X_WT_start at ``time``: over the latest grasp's bin, or over where it
-    grasped when its pieces went back to the tray; None with nothing held or no grasp yet."""
-    target_bin, grasp_xy = ClearDestination(records) if held else (None, None)
-    if target_bin is None:
+    """The plan and the clear's start for the ``riders`` (UpdateRiders), from the tcp's pose
+    X_WT_start at ``time``: over their bin, or over where the latest grasp grasped when they
+    belong back in the tray, or to bins that differ (no one bin is right for all); None
+    with no rider."""
+    if not riders:
         return None
+    bins = {target_bin for _, target_bin in riders}
+    target_bin = bins.pop() if len(bins) == 1 else BACK_TO_TRAY
+    _, grasp_xy = ClearDestination(records)
     plan = PlanClearGripper(time, X_WT_start,
                             grasp_xy if target_bin == BACK_TO_TRAY else target_bin, geometry)
-    return plan, ClearInProgress(start_time=time, pieces=held, target_bin=target_bin)
+    return plan, ClearInProgress(start_time=time, pieces=tuple(name for name, _ in riders),
+                                 target_bin=target_bin)
 
 
 def RecordClear(clear: ClearInProgress, after_action: int, time: float,

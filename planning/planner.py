@@ -4,9 +4,10 @@ Modes: SETTLING (wait until every piece is still, then judge the last action fro
 state and ask the policy for the next one), EXECUTING (follow the primitive's motion plan while
 watching finger contacts and the pad opening; at the end of a grasp's carry, look at the tray
 again and carry on to another bin if it says so, episode.bin_check), CLEARING (between
-actions, take a piece still on the gripper back over its bin and shake it off,
-motion.clear_attempts), DONE. The state lives in the context's abstract state, updated by one
-periodic unrestricted update, so a context can be cloned and replayed.
+actions, take a piece still on the gripper back over the bin it was grasped for and shake
+it off, motion.clear_attempts and final_clear_attempts; planning/clearing.py), DONE. The
+state lives in the context's abstract state, updated by one periodic unrestricted update, so
+a context can be cloned and replayed.
 """
 
 import dataclasses
@@ -37,7 +38,7 @@ from planning.bin_check import (
     TrayView,
     ViewTray,
 )
-from planning.clearing import ClearInProgress, PlanClear, RecordClear
+from planning.clearing import ClearInProgress, PlanClear, RecordClear, Riders, UpdateRiders
 from planning.judge import (
     HELD,
     TRAY,
@@ -149,10 +150,11 @@ class PlannerState:
     failed_grasps_on_scene: tuple[tuple[float, float, float], ...] = ()
     records: tuple[ActionRecord, ...] = ()
     # The clear under way; the clears made since the last action started; every finished
-    # clear.
+    # clear; the pieces on the gripper when the last action settled, with their bins.
     clearing: ClearInProgress | None = None
     clear_attempts: int = 0
     clears: tuple[GripperClear, ...] = ()
+    riders: Riders = ()
     done_reason: str | None = None
 
 
@@ -355,11 +357,13 @@ class Planner(LeafSystem):
             updates["held_at_release"] = self._HeldPieces(poses)
         if release is not None and time >= release[1] and state.held_after_release is None:
             held = self._HeldPieces(poses)
-            if held and state.release_retries < self._geometry.motion.release_retries:
+            over = state.action.target_bin if state.bin_check is None else state.bin_check.bin
+            # A piece that rode along from an earlier grasp for another bin is not shaken
+            # off over this one: the clear takes it to its own.
+            if (any(dict(state.riders).get(name, over) == over for name in held)
+                    and state.release_retries < self._geometry.motion.release_retries):
                 # A piece stayed on a pad: shake it off (re-closing first from the second try
                 # on) before going home. The earlier phases keep their times.
-                over = (state.action.target_bin if state.bin_check is None
-                        else state.bin_check.bin)
                 retry = PlanReleaseRetry(time, plan.PoseAt(release[1]),
                                          state.release_retries >= 1,
                                          None if over == BACK_TO_TRAY else over,
@@ -409,10 +413,15 @@ class Planner(LeafSystem):
             state = self._RecordClear(state, time, locations)
         held = tuple(piece.name for piece, location in zip(self._pieces, locations, strict=True)
                      if location == HELD)
-        clear = None
-        if (held and arrived and time < self._episode.max_sim_time
-                and state.clear_attempts < self._geometry.motion.clear_attempts):
-            clear = PlanClear(state.records, held, time, state.X_WT_hold, self._geometry)
+        state = dataclasses.replace(state, riders=UpdateRiders(state.riders, held, state.records))
+        motion, clear = self._geometry.motion, None
+        # With the tray empty no action follows: the clears left are all there is.
+        attempts = motion.clear_attempts + (0 if TRAY in locations
+                                            else motion.final_clear_attempts)
+        if (arrived and time < self._episode.max_sim_time
+                and state.clear_attempts < attempts):
+            clear = PlanClear(state.riders, state.records, time, state.X_WT_hold,
+                              self._geometry)
         if clear is not None:
             plan, clearing = clear
             return dataclasses.replace(

@@ -165,8 +165,10 @@ class MotionConfig:
     # free it, or nothing tried) is taken back over the bin of the last grasp (over the tray
     # where the bin check sent that grasp's pieces back) and shaken off there, re-closing
     # first, up to ``clear_attempts`` times before the next action (or the episode's end);
-    # otherwise it would ride along with the next action.
+    # otherwise it would ride along with the next action, and keeps that grasp's bin while it
+    # rides. With the tray empty, when no action follows, ``final_clear_attempts`` more.
     clear_attempts: int = 1
+    final_clear_attempts: int = 2
     # Over a bin, both shake a piece off lower than the release: with the tcp this high above
     # the bin's floor, m (the fingertips, 18 mm below the tcp, 12 mm over the bins' 60 mm
     # walls). A piece shaken off leaves with the stroke's speed, up to about 0.6 m/s; from

@@ -86,9 +86,10 @@ def ValidateScenario(scenario: Scenario) -> None:
     if scenario.episode.max_actions < 1:
         raise UserInputError("episode.max_actions must be at least 1")
     motion = scenario.motion
-    if motion.release_retries < 0 or motion.clear_attempts < 0 or motion.shake_cycles < 1:
-        raise UserInputError("motion.release_retries and motion.clear_attempts must be 0 "
-                             "(none) or more, and motion.shake_cycles at least 1")
+    if (min(motion.release_retries, motion.clear_attempts, motion.final_clear_attempts) < 0
+            or motion.shake_cycles < 1):
+        raise UserInputError("motion.release_retries, clear_attempts and final_clear_attempts "
+                             "must be 0 (none) or more, and motion.shake_cycles at least 1")
     for name in ("shake_amplitude", "shake_period", "move_duration", "approach_duration",
                  "lift_duration", "carry_duration", "lower_duration", "push_duration"):
         if not getattr(motion, name) > 0.0:

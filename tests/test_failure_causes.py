@@ -16,7 +16,7 @@ from planning.actions import FAILURE_CAUSES, Outcome
 from planning.planner import Mode
 from planning.policies.oracle import PAD_THICKNESS
 from scrapsort.episode import RunEpisode
-from scrapsort.scenario import LoadScenario
+from scrapsort.scenario import LoadScenario, MotionConfig
 
 # One copper piece lying flat in the middle of the tray, and a scripted policy.
 BASE = {
@@ -302,6 +302,22 @@ def test_a_piece_stuck_on_a_pad_is_shaken_off_into_its_bin(tmp_path):
     assert record["outcome"] == Outcome.SORTED_CORRECTLY.value
     assert record["pieces_into_bins"] == {"scrap_000": "Cu"}
     assert record["release_retries"] >= 1
+
+
+def test_a_piece_no_retry_frees_comes_off_at_a_final_clear_when_the_tray_is_empty(tmp_path):
+    """Scrap seed 35's tube stays on a pad through both release retries and the clear after
+    the grasp (2026-12-25, the 1 ms step); the tray is empty, so no action follows and the
+    planner clears again (motion.final_clear_attempts): the second clear shakes it into its
+    bin. Until the eighteenth session the episode ended with it on the gripper."""
+    (record,) = _Records(_Merged(STUCK_SCENE | {"random_seed": 35}), tmp_path)
+    assert record["outcome"] == Outcome.STUCK_TO_GRIPPER.value
+    assert record["release_retries"] == 2
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    first, *final = summary["gripper_clears"]
+    assert first["still_held"] == ["scrap_000"]
+    assert 1 <= len(final) <= MotionConfig().final_clear_attempts
+    assert final[-1]["pieces_into_bins"] == {"scrap_000": "Cu"}
+    assert summary["pieces_sorted_correctly"] == 1 and summary["pieces_stuck_to_gripper"] == 0
 
 
 def test_the_policy_decides_knowing_the_outcome_of_the_action_just_judged(tmp_path):

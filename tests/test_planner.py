@@ -10,7 +10,13 @@ from pydrake.systems.analysis import Simulator
 
 from planning.actions import ActionRecord, FailedGrasps, GraspAction
 from planning.bin_check import BACK_TO_TRAY
-from planning.clearing import ClearDestination, ClearInProgress, PlanClear, RecordClear
+from planning.clearing import (
+    ClearDestination,
+    ClearInProgress,
+    PlanClear,
+    RecordClear,
+    UpdateRiders,
+)
 from planning.judge import HELD, Region, TrackedPiece, WorkspaceRegions
 from planning.motion import TopDownGripperPose
 from planning.planner import ARM_STUCK_ERROR, Mode, Planner
@@ -28,12 +34,13 @@ from scrapsort.scenario import EpisodeConfig, MotionConfig, Scenario
 TCP_BODY, PIECE_BODY, BRUSH_BODY, FINGER_BODIES, HANGING_BODY = 1, 2, 3, {4, 5}, 6
 X_WT_HOME = TopDownGripperPose(0.45, 0.0, 0.4, 0.0)
 BIN_CU = (0.1, 0.5, 0.0)
+BIN_CUAL = (0.1, -0.5, 0.0)
 
 
-def _PlannerAfter(seconds: float, X_WT: RigidTransform, hanging: bool = False):
-    """The planner's state after ``seconds`` with the tcp held at X_WT, a piece resting in
-    the tray and a grasp of it always on offer; with ``hanging``, a second piece hangs in the
-    air under the gripper all along (as one stuck on a pad that no shake frees)."""
+def _Planner(X_WT: RigidTransform, hanging: bool = False):
+    """A planner and its context with the tcp held at X_WT, a piece resting in the tray and a
+    grasp of it for the Cu bin on offer; with ``hanging``, a second piece hangs in the air
+    under the gripper (as one stuck on a pad that no shake frees)."""
     pieces = [TrackedPiece("scrap_000", "Cu", PIECE_BODY)]
     if hanging:
         pieces.append(TrackedPiece("scrap_001", "Cu", HANGING_BODY))
@@ -44,24 +51,50 @@ def _PlannerAfter(seconds: float, X_WT: RigidTransform, hanging: bool = False):
         regions=WorkspaceRegions(tray=Region((0.45, 0.0), 0.225, 0.0, 0.2), bins={},
                                  held_height=0.09),
         geometry=PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
-                                   bin_centers={"Cu": BIN_CU}, motion=MotionConfig(),
-                                   gripper_speed=0.1, X_WBrushHome=RigidTransform()),
+                                   bin_centers={"Cu": BIN_CU, "CuAl": BIN_CUAL},
+                                   motion=MotionConfig(), gripper_speed=0.1,
+                                   X_WBrushHome=RigidTransform()),
         episode=EpisodeConfig(), initial_settle_time=0.1)
     context = planner.CreateDefaultContext()
-    poses = [RigidTransform(), X_WT, RigidTransform([0.45, 0.0, 0.02])] + [X_WT] * 3
-    if hanging:
-        poses.append(RigidTransform(X_WT.translation() - [0.0, 0.0, 0.2]))
-    planner.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
+    _FixPoses(planner, context, X_WT, hanging)
     planner.GetInputPort("body_spatial_velocities").FixValue(
-        context, AbstractValue.Make([SpatialVelocity.Zero()] * len(poses)))
+        context, AbstractValue.Make([SpatialVelocity.Zero()] * (6 + hanging)))
     planner.GetInputPort("contact_results").FixValue(context, AbstractValue.Make(
         ContactResults()))
     planner.GetInputPort("gripper_width").FixValue(context, [0.08])
+    _OfferGrasp(planner, context, "Cu")
+    return planner, context
+
+
+def _FixPoses(planner, context, X_WT: RigidTransform, hanging: bool,
+              p_WPiece=(0.45, 0.0, 0.02)):
+    poses = [RigidTransform(), X_WT, RigidTransform(p_WPiece)] + [X_WT] * 3
+    if hanging:
+        poses.append(RigidTransform(X_WT.translation() - [0.0, 0.0, 0.2]))
+    planner.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
+
+
+def _OfferGrasp(planner, context, target_bin: str):
     planner.GetInputPort("action").FixValue(context, AbstractValue.Make(
-        GraspAction(x=0.45, y=0.0, theta=0.0, target_bin="Cu", confidence=1.0)))
-    simulator = Simulator(planner, context)
-    simulator.AdvanceTo(seconds)
+        GraspAction(x=0.45, y=0.0, theta=0.0, target_bin=target_bin, confidence=1.0)))
+
+
+def _PlannerAfter(seconds: float, X_WT: RigidTransform, hanging: bool = False):
+    """The planner's state after ``seconds`` (_Planner)."""
+    planner, context = _Planner(X_WT, hanging)
+    Simulator(planner, context).AdvanceTo(seconds)
     return planner.GetPlannerState(context)
+
+
+def _AdvanceUntil(simulator, planner, condition, limit: float = 120.0):
+    """Advances in half seconds until ``condition(state)``; the planner's state then."""
+    context = simulator.get_context()
+    while context.get_time() < limit:
+        simulator.AdvanceTo(context.get_time() + 0.5)
+        state = planner.GetPlannerState(context)
+        if condition(state):
+            return state
+    raise AssertionError(f"not reached in {limit} s: {planner.GetPlannerState(context)}")
 
 
 def test_an_arm_that_never_reaches_its_hold_pose_ends_the_episode():
@@ -103,6 +136,43 @@ def test_a_piece_left_on_the_gripper_is_taken_back_over_the_bin_once_before_the_
     assert clear.still_held == ["scrap_001"] and clear.pieces_into_bins == {}
 
 
+def test_a_piece_riding_along_is_cleared_over_the_bin_it_was_grasped_for():
+    # Stuck on a pad since a grasp for the Cu bin, the piece rides along with a grasp for the
+    # CuAl bin (as scrap_013 through four grasps of runs/sh_a's seed 1, 2026-12-25): the clear
+    # after that grasp takes it over the Cu bin, not the CuAl one.
+    planner, context = _Planner(X_WT_HOME, hanging=True)
+    simulator = Simulator(planner, context)
+    state = _AdvanceUntil(simulator, planner, lambda s: s.mode == Mode.CLEARING)
+    assert state.clearing.target_bin == "Cu" and state.riders == (("scrap_001", "Cu"),)
+    _OfferGrasp(planner, context, "CuAl")
+    state = _AdvanceUntil(simulator, planner, lambda s: len(s.records) == 2
+                          and s.mode == Mode.CLEARING)
+    assert state.records[1].parameters["target_bin"] == "CuAl"
+    # Nor is it shaken over the CuAl bin when the pads open there: the grasp for the Cu bin
+    # retried its release, the one for the CuAl bin does not.
+    assert [record.release_retries for record in state.records] == [
+        MotionConfig().release_retries, 0]
+    assert (state.clearing.pieces, state.clearing.target_bin) == (("scrap_001",), "Cu")
+    carry = state.plan.PoseAt(state.plan.phases["carry"][1]).translation()
+    np.testing.assert_allclose(carry[:2], BIN_CU[:2], atol=1e-9)
+
+
+def test_with_the_tray_empty_a_piece_on_the_gripper_gets_the_final_clears_too():
+    # The piece in the tray leaves it during the first grasp (it is put far outside): no action
+    # follows, so the planner clears the gripper clear_attempts + final_clear_attempts times
+    # before the episode ends.
+    planner, context = _Planner(X_WT_HOME, hanging=True)
+    simulator = Simulator(planner, context)
+    _AdvanceUntil(simulator, planner, lambda s: s.mode == Mode.EXECUTING)
+    _FixPoses(planner, context, X_WT_HOME, True, p_WPiece=(2.0, 2.0, 0.02))
+    state = _AdvanceUntil(simulator, planner, lambda s: s.mode == Mode.DONE, limit=200.0)
+    motion = MotionConfig()
+    assert state.done_reason == "workspace_empty" and len(state.records) == 1
+    assert len(state.clears) == motion.clear_attempts + motion.final_clear_attempts == 3
+    assert all(clear.target_bin == "Cu" and clear.still_held == ["scrap_001"]
+               for clear in state.clears)
+
+
 def test_a_piece_left_on_the_gripper_after_a_mixed_pick_goes_back_to_the_tray_not_a_bin():
     def Grasp(checked_bin):
         return ActionRecord(index=0, start_time=0.0, end_time=1.0, action_type="grasp",
@@ -122,8 +192,10 @@ def test_a_piece_left_on_the_gripper_after_a_mixed_pick_goes_back_to_the_tray_no
     geometry = PrimitiveGeometry(floor_height=0.01, X_WT_home=X_WT_HOME,
                                  bin_centers={"Cu": BIN_CU}, motion=MotionConfig(),
                                  gripper_speed=0.1, X_WBrushHome=RigidTransform())
-    assert PlanClear((Grasp(BACK_TO_TRAY),), (), 0.0, X_WT_HOME, geometry) is None
-    plan, clear = PlanClear((Grasp(BACK_TO_TRAY),), ("scrap_001",), 0.0, X_WT_HOME, geometry)
+    records = (Grasp(BACK_TO_TRAY),)
+    assert UpdateRiders((), ("scrap_001",), records) == (("scrap_001", BACK_TO_TRAY),)
+    assert PlanClear((), records, 0.0, X_WT_HOME, geometry) is None
+    plan, clear = PlanClear((("scrap_001", BACK_TO_TRAY),), records, 0.0, X_WT_HOME, geometry)
     assert clear == ClearInProgress(start_time=0.0, pieces=("scrap_001",),
                                     target_bin=BACK_TO_TRAY)
     lowered = plan.PoseAt(plan.phases["lower"][1]).translation()

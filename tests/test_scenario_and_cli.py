@@ -51,6 +51,7 @@ def test_scenario_file_with_every_section(tmp_path):
         ("episode: {push_grasp: {balanced_grip_reach: -0.01}}\n", "balanced_grip_reach"),
         ("episode: {push_grasp: {other_class_clearance: -0.01}}\n", "other_class_clearance"),
         ("motion: {shake_height: 0.3}\n", "motion.shake_height"),
+        ("motion: {final_clear_attempts: -1}\n", "final_clear_attempts"),
     ],
 )
 def test_bad_scenarios_raise_one_clear_error(tmp_path, text, fragment):
