@@ -62,6 +62,7 @@ from planning.primitives import (
 )
 from planning.record_fields import (
     ActionParameters,
+    BinCheckFields,
     Clutter,
     DepthsDownPads,
     OffsetsAcrossPads,
@@ -561,15 +562,7 @@ class Planner(LeafSystem):
             pieces_lifted=sorted(state.held_after_lift),
             tracking_error=round(state.tracking_error, 5),
             release_retries=state.release_retries,
-            tray_area_lost=dict(state.bin_check.area_lost) if state.bin_check else {},
-            checked_bin=state.bin_check.bin if state.bin_check else None,
-            tray_median_area=state.bin_check.median_area if state.bin_check else None,
-            tray_unseen_area_lost=(state.bin_check.unseen_area_lost if state.bin_check
-                                   else None),
-            tray_total_area_lost=(state.bin_check.total_area_lost if state.bin_check
-                                  else None),
-            lifted_look_classes=(list(state.bin_check.looked_classes) if state.bin_check
-                                 else []),
+            **BinCheckFields(state.bin_check),
         )
         last_grasp_failed = state.last_grasp_failed
         if action_type == "grasp":

@@ -1,11 +1,12 @@
 """The values of an action's record (planning.actions.ActionRecord) that the planner derives
 from what it watched: the action's parameters, the clutter around it, and where the held
-pieces sat in the pads at the top of the lift."""
+pieces sat in the pads at the top of the lift, and what the bin check found."""
 
 import numpy as np
 from pydrake.math import RigidTransform
 
 from planning.actions import CLUTTER_RADIUS, Action, GraspAction
+from planning.bin_check import BinCheck
 from planning.judge import TRAY
 
 
@@ -54,3 +55,15 @@ def ActionParameters(action: Action) -> dict:
         if action.other_class_gap is not None:
             parameters["other_class_gap"] = round(action.other_class_gap, 4)
     return parameters
+
+
+def BinCheckFields(check: BinCheck | None) -> dict:
+    """The record's fields of the grasp's bin check (None: no check ran)."""
+    return {
+        "tray_area_lost": dict(check.area_lost) if check else {},
+        "checked_bin": check.bin if check else None,
+        "tray_median_area": check.median_area if check else None,
+        "tray_unseen_area_lost": check.unseen_area_lost if check else None,
+        "tray_total_area_lost": check.total_area_lost if check else None,
+        "lifted_look_classes": list(check.looked_classes) if check else [],
+    }

@@ -204,6 +204,15 @@ def test_a_piece_left_on_the_gripper_after_a_mixed_pick_goes_back_to_the_tray_no
     assert plan.OpeningAt(plan.phases["release"][1]) == MotionConfig().pregrasp_opening
     np.testing.assert_allclose(plan.PoseAt(plan.end_time).translation(),
                                X_WT_HOME.translation(), atol=1e-9)
+    # A rider keeps its bin; a piece new on the gripper takes the latest grasp's; one no
+    # longer held is dropped. Riders bound for two bins go back to the tray.
+    records = (Grasp(None),)
+    assert UpdateRiders((("a", "CuAl"), ("c", "Cu")), ("a", "b"), records) == (
+        ("a", "CuAl"), ("b", "Cu"))
+    assert UpdateRiders((("a", "CuAl"),), ("a",), ()) == (("a", "CuAl"),)
+    assert UpdateRiders((), ("a",), ()) == ()
+    _, clear = PlanClear((("a", "CuAl"), ("b", "Cu")), records, 0.0, X_WT_HOME, geometry)
+    assert clear.target_bin == BACK_TO_TRAY and clear.pieces == ("a", "b")
 
 
 def test_a_piece_on_a_pad_is_shaken_off_low_in_its_bin_and_the_release_ends_back_up():
