@@ -56,8 +56,8 @@ def UpdateRiders(riders: Riders, held: tuple[str, ...],
     (ClearDestination); a piece no longer held is no rider. None before the first grasp."""
     bins = dict(riders)
     latest, _ = ClearDestination(records)
-    return tuple((name, bins.get(name, latest)) for name in held
-                 if bins.get(name, latest) is not None)
+    return tuple((name, target_bin) for name in held
+                 if (target_bin := bins.get(name, latest)) is not None)
 
 
 def PlanClear(riders: Riders, records: tuple[ActionRecord, ...], time: float,

@@ -361,7 +361,8 @@ class Planner(LeafSystem):
             over = state.action.target_bin if state.bin_check is None else state.bin_check.bin
             # A piece that rode along from an earlier grasp for another bin is not shaken
             # off over this one: the clear takes it to its own.
-            if (any(dict(state.riders).get(name, over) == over for name in held)
+            rider_bins = dict(state.riders)
+            if (any(rider_bins.get(name, over) == over for name in held)
                     and state.release_retries < self._geometry.motion.release_retries):
                 # A piece stayed on a pad: shake it off (re-closing first from the second try
                 # on) before going home. The earlier phases keep their times.
